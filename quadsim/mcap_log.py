@@ -9,8 +9,8 @@ Channels (one message per recorded sample on each, ``log_time`` = simulated time
 * ``/trunk``: ``position`` [m], ``orientation`` (w, x, y, z), ``linear_velocity`` [m/s],
   ``angular_velocity`` [rad/s], world frame.
 
-The writer streams: :meth:`McapLog.write` takes each simulated chunk and flushes the MCAP chunk
-(``Writer.flush`` closes it), so a run killed by a signal leaves a file readable up to the last
+The writer streams: :meth:`McapLog.write` takes each simulated chunk and writes it to disk as
+one zstd MCAP chunk, so a run killed by a signal leaves a file readable up to the last
 simulated second. While running, the file is ``<name>.mcap.partial``; :meth:`McapLog.close`
 renames it to ``<name>.mcap`` on success, or finishes it as ``<name>.INCOMPLETE.mcap`` when the
 run failed.
@@ -20,14 +20,33 @@ from __future__ import annotations
 
 import json
 import os
+import struct
+import zlib
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import orjson
+import zstandard
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
 from mcap.reader import NonSeekingReader, make_reader
+from mcap.records import (
+    Channel,
+    Chunk,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Header,
+    Metadata,
+    MetadataIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
 from mcap.well_known import MessageEncoding, SchemaEncoding
-from mcap.writer import CompressionType, Writer
+from mcap.writer import MCAP0_MAGIC
 
 from quadsim.errors import QuadsimError, SimulationError
 from quadsim.params import JOINTS, LEGS
@@ -93,112 +112,297 @@ SCHEMAS: dict[str, tuple[str, bytes]] = {
 TOPICS = tuple(SCHEMAS)
 
 
+@dataclass(frozen=True)
+class _Topic:
+    """How one channel's JSON message is laid out."""
+
+    name: str
+    """Topic, e.g. ``/joint_states``."""
+    names: tuple[str, ...] | None
+    """The constant ``name`` array of every message (joints or legs), or None."""
+    fields: tuple[tuple[str, str], ...]
+    """(JSON key, Record attribute) of each array field, in message order."""
+
+    @property
+    def separators(self) -> tuple[bytes, ...]:
+        """The constant text around the field rows: ``len(fields) + 1`` pieces."""
+        keys = [key.encode() for key, _ in self.fields]
+        head = b"{" + (b'"name":' + orjson.dumps(list(self.names)) + b"," if self.names else b"")
+        seps = [head + b'"' + keys[0] + b'":[']
+        seps += [b'],"' + key + b'":[' for key in keys[1:]]
+        return (*seps, b"]}")
+
+
+_TOPICS = (
+    _Topic(
+        "/joint_states",
+        JOINTS,
+        (("position", "q"), ("velocity", "qd"), ("effort", "torque")),
+    ),
+    _Topic("/foot_contacts", LEGS, (("normal_force", "foot_force"), ("in_contact", "contact"))),
+    _Topic("/gait_phase", LEGS, (("stance", "stance"), ("phase", "phase"))),
+    _Topic(
+        "/trunk",
+        None,
+        (
+            ("position", "trunk_pos"),
+            ("orientation", "trunk_quat"),
+            ("linear_velocity", "trunk_linvel"),
+            ("angular_velocity", "trunk_angvel"),
+        ),
+    ),
+)
+assert tuple(t.name for t in _TOPICS) == TOPICS
+
+_MESSAGE_HEADER = np.dtype(
+    [
+        ("opcode", "u1"),
+        ("length", "<u8"),
+        ("channel_id", "<u2"),
+        ("sequence", "<u4"),
+        ("log_time", "<u8"),
+        ("publish_time", "<u8"),
+    ]
+)
+"""The fixed part of an MCAP Message record (spec: opcode, record length, then the fields);
+numpy packs it to 31 bytes, so a whole chunk's headers are one array."""
+_MESSAGE_FIXED = _MESSAGE_HEADER.itemsize - 9  # record length counts from channel_id on
+
+
 def _rows(a: np.ndarray) -> list[bytes]:
-    """JSON text of each row of an array; orjson writes the shortest round-trip float repr."""
-    return [orjson.dumps(r) for r in a.tolist()]
+    """JSON text of each row of a 2-D array, without its brackets.
 
-
-def encode_chunk(rec: Record) -> dict[str, list[bytes]]:
-    """JSON messages of every sample of ``rec``, per topic.
-
-    Raises:
-      SimulationError: A value is not finite (JSON has no NaN; refusing beats a corrupt log).
+    orjson formats the whole array in one call with the shortest round-trip float repr (the
+    text a per-row ``orjson.dumps(row.tolist())`` gives). A numeric or boolean array's text
+    holds no ``],[`` but between rows, so splitting there yields the rows.
     """
-    for name in (
-        "q",
-        "qd",
-        "torque",
-        "foot_force",
-        "phase",
-        "trunk_pos",
-        "trunk_quat",
-        "trunk_linvel",
-        "trunk_angvel",
-    ):
-        arr = getattr(rec, name)
-        if not np.isfinite(arr).all():
-            k = int(np.argmax(~np.isfinite(arr).all(axis=1)))
-            raise SimulationError(
-                f"non-finite {name} at t = {rec.time[k]:.4f} s: refusing to log it",
-                time_s=float(rec.time[k]),
-            )
-    joints = orjson.dumps(list(JOINTS))
-    legs = orjson.dumps(list(LEGS))
-    pos, vel, eff = _rows(rec.q), _rows(rec.qd), _rows(rec.torque)
-    force, contact = _rows(rec.foot_force), _rows(rec.contact.astype(bool))
-    stance, phase = _rows(rec.stance.astype(bool)), _rows(rec.phase)
-    tp, tq = _rows(rec.trunk_pos), _rows(rec.trunk_quat)
-    tv, tw = _rows(rec.trunk_linvel), _rows(rec.trunk_angvel)
-    js = b'{"name":' + joints + b',"position":'
-    fc = b'{"name":' + legs + b',"normal_force":'
-    gp = b'{"name":' + legs + b',"stance":'
-    return {
-        "/joint_states": [
-            b"".join((js, p, b',"velocity":', v, b',"effort":', e, b"}"))
-            for p, v, e in zip(pos, vel, eff, strict=True)
-        ],
-        "/foot_contacts": [
-            b"".join((fc, f, b',"in_contact":', c, b"}"))
-            for f, c in zip(force, contact, strict=True)
-        ],
-        "/gait_phase": [
-            b"".join((gp, st, b',"phase":', ph, b"}")) for st, ph in zip(stance, phase, strict=True)
-        ],
-        "/trunk": [
-            b"".join(
-                (
-                    b'{"position":',
-                    a,
-                    b',"orientation":',
-                    b,
-                    b',"linear_velocity":',
-                    c,
-                    b',"angular_velocity":',
-                    d,
-                    b"}",
+    if a.shape[0] == 0:
+        return []
+    text = orjson.dumps(np.ascontiguousarray(a), option=orjson.OPT_SERIALIZE_NUMPY)
+    return text[2:-2].split(b"],[")
+
+
+def _check_finite(rec: Record) -> None:
+    """Raise SimulationError at the first non-finite value.
+
+    JSON has no NaN (orjson would write null); refusing beats a corrupt log.
+    """
+    for topic in _TOPICS:
+        for _, attr in topic.fields:
+            arr = getattr(rec, attr)
+            if not np.isfinite(arr).all():
+                k = int(np.argmax(~np.isfinite(arr).all(axis=1)))
+                raise SimulationError(
+                    f"non-finite {attr} at t = {rec.time[k]:.4f} s: refusing to log it",
+                    time_s=float(rec.time[k]),
                 )
-            )
-            for a, b, c, d in zip(tp, tq, tv, tw, strict=True)
-        ],
-    }
 
 
 class McapLog:
-    """Streaming MCAP writer for one run (see the module docstring for the file names)."""
+    """Streaming MCAP writer for one run (see the module docstring for the file names).
 
-    def __init__(self, path: str | Path, metadata: dict[str, str] | None = None) -> None:
+    The small records (header, schemas, channels, chunk and summary records) are the ``mcap``
+    package's own; the messages of a chunk are assembled from whole arrays instead of one
+    ``Writer.add_message`` call each (5 us per message in pure Python, more than MuJoCo takes
+    to step: docs/performance.md). The files pass ``rerun mcap check`` and read back with
+    ``mcap.reader``.
+    """
+
+    def __init__(
+        self, path: str | Path, metadata: dict[str, str] | None = None, zstd_level: int = 1
+    ) -> None:
         self.path = Path(path)
         self.partial = self.path.with_name(self.path.name + ".partial")
         self.incomplete = self.path.with_name(self.path.stem + ".INCOMPLETE.mcap")
+        # Level 1 compresses a 20 s trot's 65 MB of JSON, chunk by chunk, to 0.32 of its size
+        # at 490 MB/s; zstd's default level 3 to 0.34 at 200 MB/s; level -1 only to 0.55
+        # (measured here, docs/performance.md).
+        self._zstd = zstandard.ZstdCompressor(level=zstd_level)
         self._file = self.partial.open("wb")
-        self._writer = Writer(
-            self._file, compression=CompressionType.ZSTD, chunk_size=4 * 1024 * 1024
-        )
-        self._writer.start(profile="", library="quadsim")
-        if metadata:
-            self._writer.add_metadata("quadsim", {k: str(v) for k, v in metadata.items()})
-        self._channels: dict[str, int] = {}
-        for topic, (name, schema) in SCHEMAS.items():
-            sid = self._writer.register_schema(name, SchemaEncoding.JSONSchema, schema)
-            self._channels[topic] = self._writer.register_channel(topic, MessageEncoding.JSON, sid)
+        self._schemas = [
+            Schema(id=i + 1, name=name, encoding=SchemaEncoding.JSONSchema, data=schema)
+            for i, (name, schema) in enumerate(SCHEMAS.values())
+        ]
+        self._channels = [
+            Channel(
+                id=i + 1,
+                topic=topic,
+                message_encoding=MessageEncoding.JSON,
+                schema_id=i + 1,
+                metadata={},
+            )
+            for i, topic in enumerate(TOPICS)
+        ]
+        self._separators = [t.separators for t in _TOPICS]
+        self._chunk_indexes: list[ChunkIndex] = []
+        self._metadata_indexes: list[MetadataIndex] = []
+        self._counts = {c.id: 0 for c in self._channels}
+        self._start_time: int | None = None
+        self._end_time = 0
         self._seq = 0
         self.closed = False
+        self._file.write(MCAP0_MAGIC)
+        builder = RecordBuilder()
+        Header(profile="", library="quadsim").write(builder)
+        for record in (*self._schemas, *self._channels):
+            record.write(builder)
+        self._file.write(builder.end())
+        if metadata:
+            offset = self._file.tell()
+            Metadata(name="quadsim", metadata={k: str(v) for k, v in metadata.items()}).write(
+                builder
+            )
+            self._file.write(builder.end())
+            self._metadata_indexes.append(
+                MetadataIndex(offset=offset, length=self._file.tell() - offset, name="quadsim")
+            )
+        self._file.flush()
 
     def write(self, rec: Record) -> None:
-        """Append one chunk of samples and flush it to disk."""
-        messages = encode_chunk(rec)
-        stamps = np.round(rec.time * 1e9).astype(np.int64).tolist()
-        add = self._writer.add_message
-        for topic in TOPICS:
-            channel = self._channels[topic]
-            seq = self._seq
-            for stamp, data in zip(stamps, messages[topic], strict=True):
-                add(channel, log_time=stamp, data=data, publish_time=stamp, sequence=seq)
-                seq += 1
-        self._seq += len(stamps)
-        # Closing the chunk now is what makes a killed run readable up to here.
-        self._writer.flush()
+        """Append one chunk of samples as one zstd MCAP chunk and flush it to disk.
+
+        Raises:
+          SimulationError: A value is not finite.
+        """
+        _check_finite(rec)
+        n = len(rec)
+        if n == 0:
+            return
+        stamps = np.round(rec.time * 1e9).astype(np.int64)
+        pieces: list[bytes] = []
+        indexes: list[tuple[int, np.ndarray]] = []
+        offset = 0  # of the next record inside the chunk's uncompressed records
+        for topic, channel, seps in zip(_TOPICS, self._channels, self._separators, strict=True):
+            rows = [_rows(getattr(rec, attr)) for _, attr in topic.fields]
+            size = sum(map(len, seps)) + sum(
+                np.fromiter(map(len, r), dtype=np.int64, count=n) for r in rows
+            )
+            head = np.empty(n, _MESSAGE_HEADER)
+            head["opcode"] = Opcode.MESSAGE
+            head["length"] = _MESSAGE_FIXED + size
+            head["channel_id"] = channel.id
+            head["sequence"] = (self._seq + np.arange(n)) & 0xFFFFFFFF
+            head["log_time"] = stamps
+            head["publish_time"] = stamps
+            raw = head.tobytes()
+            width = _MESSAGE_HEADER.itemsize
+            # One message = header, separator, row, separator, row, ..., separator.
+            per = 2 * len(rows) + 2
+            parts: list[bytes | None] = [None] * (per * n)
+            parts[0::per] = [raw[i : i + width] for i in range(0, n * width, width)]
+            for i, sep in enumerate(seps):
+                parts[1 + 2 * i :: per] = [sep] * n
+            for i, r in enumerate(rows):
+                parts[2 + 2 * i :: per] = r
+            pieces.extend(parts)
+            record_size = width + size
+            starts = offset + np.concatenate(([0], np.cumsum(record_size[:-1])))
+            indexes.append((channel.id, np.column_stack((stamps, starts)).astype("<u8")))
+            offset += int(record_size.sum())
+            self._counts[channel.id] += n
+        self._seq += n
+        records = b"".join(pieces)
+        start, end = int(stamps.min()), int(stamps.max())
+        self._write_chunk(records, start, end, indexes)
+        self._start_time = start if self._start_time is None else min(self._start_time, start)
+        self._end_time = max(self._end_time, end)
+
+    def _write_chunk(
+        self, records: bytes, start: int, end: int, indexes: list[tuple[int, np.ndarray]]
+    ) -> None:
+        builder = RecordBuilder()
+        compressed = self._zstd.compress(records)
+        Chunk(
+            compression="zstd",
+            data=compressed,
+            message_start_time=start,
+            message_end_time=end,
+            uncompressed_crc=zlib.crc32(records),
+            uncompressed_size=len(records),
+        ).write(builder)
+        chunk = builder.end()
+        chunk_offset = self._file.tell()
+        self._file.write(chunk)
+        index_offsets: dict[int, int] = {}
+        index_start = self._file.tell()
+        for channel_id, table in indexes:
+            index_offsets[channel_id] = self._file.tell()
+            body = table.tobytes()
+            # Message Index record: opcode, length, channel_id, byte length of the array.
+            self._file.write(
+                struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 6 + len(body), channel_id, len(body))
+            )
+            self._file.write(body)
+        self._chunk_indexes.append(
+            ChunkIndex(
+                message_start_time=start,
+                message_end_time=end,
+                chunk_start_offset=chunk_offset,
+                chunk_length=len(chunk),
+                message_index_offsets=index_offsets,
+                message_index_length=self._file.tell() - index_start,
+                compression="zstd",
+                compressed_size=len(compressed),
+                uncompressed_size=len(records),
+            )
+        )
+        # Writing a whole chunk at a time is what makes a killed run readable up to here.
         self._file.flush()
+
+    def _finish(self) -> None:
+        """Data end, the summary section and the footer (as ``mcap.writer.Writer.finish``)."""
+        builder = RecordBuilder()
+        DataEnd(data_section_crc=0).write(builder)
+        self._file.write(builder.end())
+        summary_start = self._file.tell()
+        groups: list[tuple[Opcode, list]] = [
+            (Opcode.SCHEMA, self._schemas),
+            (Opcode.CHANNEL, self._channels),
+            (
+                Opcode.STATISTICS,
+                [
+                    Statistics(
+                        attachment_count=0,
+                        channel_count=len(self._channels),
+                        channel_message_counts=dict(self._counts),
+                        chunk_count=len(self._chunk_indexes),
+                        message_count=sum(self._counts.values()),
+                        message_end_time=self._end_time,
+                        message_start_time=self._start_time or 0,
+                        metadata_count=len(self._metadata_indexes),
+                        schema_count=len(self._schemas),
+                    )
+                ],
+            ),
+            (Opcode.CHUNK_INDEX, self._chunk_indexes),
+            (Opcode.METADATA_INDEX, self._metadata_indexes),
+        ]
+        offsets = []
+        for opcode, records in groups:
+            group_start = builder.count
+            for record in records:
+                record.write(builder)
+            offsets.append(
+                SummaryOffset(
+                    group_opcode=opcode,
+                    group_start=summary_start + group_start,
+                    group_length=builder.count - group_start,
+                )
+            )
+        summary_offset_start = summary_start + builder.count
+        for record in offsets:
+            record.write(builder)
+        summary = builder.end()
+        crc = zlib.crc32(summary)
+        crc = zlib.crc32(
+            struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, summary_offset_start), crc
+        )
+        self._file.write(summary)
+        Footer(
+            summary_start=summary_start, summary_offset_start=summary_offset_start, summary_crc=crc
+        ).write(builder)
+        self._file.write(builder.end())
+        self._file.write(MCAP0_MAGIC)
 
     def close(self, ok: bool = True) -> Path:
         """Finish the file; rename it to its final name, or mark it incomplete.
@@ -208,7 +412,7 @@ class McapLog:
         """
         if self.closed:
             return self.path if ok else self.incomplete
-        self._writer.finish()
+        self._finish()
         self._file.close()
         self.closed = True
         final = self.path if ok else self.incomplete
