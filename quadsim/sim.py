@@ -16,6 +16,9 @@ state); ``mujoco.rollout``'s sensor array is aligned this way (see shared API no
 from __future__ import annotations
 
 import copy
+import queue
+import sys
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -179,8 +182,7 @@ def servo_controls(model: mujoco.MjModel, q_ref: np.ndarray, qd_ref: np.ndarray)
 
 
 def _check_chunk(
-    model: mujoco.MjModel,
-    data: mujoco.MjData,
+    warned: list[tuple[str, int]],
     qpos: np.ndarray,
     qvel: np.ndarray,
     times: np.ndarray,
@@ -204,11 +206,8 @@ def _check_chunk(
             f"runaway state (|qvel| > 1e3)",
             time_s=float(times[k]),
         )
-    warnings = [
-        (mujoco.mjtWarning(i).name, w.number) for i, w in enumerate(data.warning) if w.number > 0
-    ]
-    if warnings:
-        kinds = ", ".join(f"{n} x{c}" for n, c in warnings)
+    if warned:
+        kinds = ", ".join(f"{n} x{c}" for n, c in warned)
         raise SimulationError(
             f"MuJoCo warned during t = {times[0]:.4f}..{times[-1]:.4f} s: {kinds}",
             time_s=float(times[0]),
@@ -221,6 +220,78 @@ def _check_chunk(
             f"{qpos[k, 2]:.3f} m < {min_trunk_height:.3f} m): the robot fell",
             time_s=float(times[k]),
         )
+
+
+LOOKAHEAD = 3
+"""Chunks whose controls are handed to the stepping thread ahead of the one processed."""
+
+
+class _Stepper:
+    """Steps the chunks in a thread of its own, ahead of their processing.
+
+    ``mujoco.rollout`` releases the GIL, so while MuJoCo steps chunk k+1 (up to
+    ``LOOKAHEAD`` chunks ahead) the calling thread checks and records chunk k and runs
+    ``on_chunk`` (the logs). The chunks are stepped one after the other from the previous
+    chunk's final state and warm start, as a plain loop would: the results are identical.
+    """
+
+    def __init__(
+        self, model: mujoco.MjModel, data: mujoco.MjData, state0: np.ndarray, warm: np.ndarray
+    ) -> None:
+        self.model, self.data = model, data
+        self.state0, self.warm = state0, warm
+        self._controls: queue.SimpleQueue = queue.SimpleQueue()
+        self._results: queue.SimpleQueue = queue.SimpleQueue()
+        self._stopped = threading.Event()
+        self._thread = threading.Thread(target=self._work, name="quadsim-rollout", daemon=True)
+        self._switch = sys.getswitchinterval()
+
+    def feed(self, ctrl: np.ndarray) -> None:
+        """Queue the controls of the next chunk, shape (nstep, nu)."""
+        self._controls.put(ctrl)
+
+    def start(self) -> None:
+        # The stepping thread needs the GIL for a moment at each rollout call and return;
+        # with the default 5 ms switch interval it would idle that long behind the logging.
+        sys.setswitchinterval(min(self._switch, 5e-4))
+        self._thread.start()
+
+    def _work(self) -> None:
+        model, data = self.model, self.data
+        while not self._stopped.is_set():
+            ctrl = self._controls.get()
+            if ctrl is None:
+                return
+            try:
+                state, sensor = rollout.rollout(
+                    model, data, self.state0, ctrl[None], initial_warmstart=self.warm
+                )
+                warned = [
+                    (mujoco.mjtWarning(i).name, w.number)
+                    for i, w in enumerate(data.warning)
+                    if w.number > 0
+                ]
+                self.state0 = state[0, -1].copy()
+                self.warm = data.qacc_warmstart.copy()
+                self._results.put((state[0], sensor[0], warned))
+            except BaseException as exc:  # handed to the processing thread
+                self._results.put(exc)
+                return
+
+    def result(self) -> tuple[np.ndarray, np.ndarray, list[tuple[str, int]]]:
+        """State (nstep, nstate), sensors (nstep, nsensordata) and warnings of the next chunk."""
+        got = self._results.get()
+        if isinstance(got, BaseException):
+            raise got
+        return got
+
+    def stop(self) -> None:
+        """Stop after the chunk being stepped, if any, and wait for the thread."""
+        self._stopped.set()
+        self._controls.put(None)
+        if self._thread.is_alive():
+            self._thread.join()
+        sys.setswitchinterval(self._switch)
 
 
 def run(
@@ -311,9 +382,9 @@ def run(
         "trunk_angvel": np.empty((nkeep, 3)),
     }
     filled = 0
-    warmstart = data.qacc_warmstart.copy()
-    for start in range(0, nstep, per_chunk):
-        stop = min(nstep, start + per_chunk)
+    bounds = [(k, min(nstep, k + per_chunk)) for k in range(0, nstep, per_chunk)]
+
+    def controls(start: int, stop: int) -> tuple:
         # Setpoints of this chunk only, padded by one sample each side so the central
         # differences equal those of the whole run.
         lo, hi = max(0, start - 1), min(nstep, stop + 1)
@@ -321,68 +392,76 @@ def run(
         inner = slice(start - lo, start - lo + stop - start)
         q_ref = sp.q[inner]
         qd_ff = np.clip(sp.qd[inner], -max_speed, max_speed)
-        ctrl = servo_controls(model, q_ref, qd_ff)
-        state, sensor = rollout.rollout(
-            model,
-            data,
-            state0,
-            ctrl[None],
-            initial_warmstart=warmstart,
-        )
-        state, sensor = state[0], sensor[0]
-        failure: SimulationError | None = None
-        try:
-            _check_chunk(
-                model,
-                data,
-                state[:, 1 : 1 + nq],
-                state[:, 1 + nq : 1 + nq + nv],
-                time[start:stop] + dt,
-                layout,
-                min_height if check_fall else -np.inf,
-            )
-        except SimulationError as exc:
-            failure = exc
-        keep = np.arange(start, stop)
-        rows = keep[keep % record_every == 0] - start
-        if failure is not None:
-            # Keep the samples whose state precedes the first bad one, so the INCOMPLETE logs
-            # run up to the failure instead of the last whole second.
-            limit = failure.time_s if failure.time_s is not None else time[start]
-            rows = rows[time[start + rows] < limit - 0.5 * dt]
-        k0, k1 = filled, filled + rows.size
-        s = sensor[rows]
-        # With an implicit integrator the servo damping acts at the end-of-step velocity:
-        # the torque that moved the joint during step k is the sensor's minus
-        # kv * (v[k+1] - v[k]) (MuJoCo docs, "Numerical integration"; docs/dynamics.md).
-        # A force-clamped actuator has no velocity derivative, so MuJoCo integrates it
-        # explicitly and its sensor reading is already the applied torque.
-        vel = sensor[:, layout.vel]
-        vel_next = np.vstack([vel[1:], state[-1:, 1 + nq + layout.joint_dof]])
-        raw = s[:, layout.torque]
-        free = np.abs(raw) < force_limit[None, :] * (1 - 1e-12)
-        dv = (vel_next - vel)[rows]
-        out["torque"][k0:k1] = raw - np.where(free, implicit_kv[None, :] * dv, 0.0)
-        out["torque_sensor"][k0:k1] = raw
-        out["q"][k0:k1] = s[:, layout.pos]
-        out["qd"][k0:k1] = s[:, layout.vel]
-        out["q_ref"][k0:k1] = q_ref[rows]
-        out["qd_ref"][k0:k1] = qd_ff[rows]
-        out["foot_force"][k0:k1] = s[:, layout.foot]
-        out["contact"][k0:k1] = s[:, layout.foot] > CONTACT_THRESHOLD
-        out["stance"][k0:k1] = sp.stance[inner][rows]
-        out["phase"][k0:k1] = sp.phase[inner][rows]
-        out["trunk_pos"][k0:k1] = s[:, layout.trunk_pos]
-        out["trunk_quat"][k0:k1] = s[:, layout.trunk_quat]
-        out["trunk_linvel"][k0:k1] = s[:, layout.trunk_linvel]
-        out["trunk_angvel"][k0:k1] = s[:, layout.trunk_angvel]
-        filled = k1
-        if on_chunk is not None and (failure is None or k1 > k0):
-            on_chunk(Record(**{k: v[k0:k1] for k, v in out.items()}, timestep=dt, gait=gait))
-        if failure is not None:
-            raise failure
-        state0 = state[-1].copy()
-        warmstart = data.qacc_warmstart.copy()
+        return servo_controls(model, q_ref, qd_ff), q_ref, qd_ff, sp.stance[inner], sp.phase[inner]
+
+    stepper = _Stepper(model, data, state0, data.qacc_warmstart.copy())
+    prepared: dict[int, tuple] = {}
+
+    def prepare(i: int) -> None:
+        if i < len(bounds):
+            prepared[i] = controls(*bounds[i])
+            stepper.feed(prepared[i][0])
+
+    for i in range(LOOKAHEAD):
+        prepare(i)
+    stepper.start()
+    try:
+        for i, (start, stop) in enumerate(bounds):
+            prepare(i + LOOKAHEAD)
+            state, sensor, warned = stepper.result()
+            _, q_ref, qd_ff, stance, phase = prepared.pop(i)
+            failure: SimulationError | None = None
+            try:
+                _check_chunk(
+                    warned,
+                    state[:, 1 : 1 + nq],
+                    state[:, 1 + nq : 1 + nq + nv],
+                    time[start:stop] + dt,
+                    layout,
+                    min_height if check_fall else -np.inf,
+                )
+            except SimulationError as exc:
+                failure = exc
+            keep = np.arange(start, stop)
+            rows = keep[keep % record_every == 0] - start
+            if failure is not None:
+                # Keep the samples whose state precedes the first bad one, so the INCOMPLETE
+                # logs run up to the failure instead of the last whole second.
+                limit = failure.time_s if failure.time_s is not None else time[start]
+                rows = rows[time[start + rows] < limit - 0.5 * dt]
+            k0, k1 = filled, filled + rows.size
+            s = sensor[rows]
+            # With an implicit integrator the servo damping acts at the end-of-step velocity:
+            # the torque that moved the joint during step k is the sensor's minus
+            # kv * (v[k+1] - v[k]) (MuJoCo docs, "Numerical integration"; docs/dynamics.md).
+            # A force-clamped actuator has no velocity derivative, so MuJoCo integrates it
+            # explicitly and its sensor reading is already the applied torque.
+            vel = sensor[:, layout.vel]
+            vel_next = np.vstack([vel[1:], state[-1:, 1 + nq + layout.joint_dof]])
+            raw = s[:, layout.torque]
+            free = np.abs(raw) < force_limit[None, :] * (1 - 1e-12)
+            dv = (vel_next - vel)[rows]
+            out["torque"][k0:k1] = raw - np.where(free, implicit_kv[None, :] * dv, 0.0)
+            out["torque_sensor"][k0:k1] = raw
+            out["q"][k0:k1] = s[:, layout.pos]
+            out["qd"][k0:k1] = s[:, layout.vel]
+            out["q_ref"][k0:k1] = q_ref[rows]
+            out["qd_ref"][k0:k1] = qd_ff[rows]
+            out["foot_force"][k0:k1] = s[:, layout.foot]
+            out["contact"][k0:k1] = s[:, layout.foot] > CONTACT_THRESHOLD
+            out["stance"][k0:k1] = stance[rows]
+            out["phase"][k0:k1] = phase[rows]
+            out["trunk_pos"][k0:k1] = s[:, layout.trunk_pos]
+            out["trunk_quat"][k0:k1] = s[:, layout.trunk_quat]
+            out["trunk_linvel"][k0:k1] = s[:, layout.trunk_linvel]
+            out["trunk_angvel"][k0:k1] = s[:, layout.trunk_angvel]
+            filled = k1
+            if on_chunk is not None and (failure is None or k1 > k0):
+                on_chunk(Record(**{k: v[k0:k1] for k, v in out.items()}, timestep=dt, gait=gait))
+            if failure is not None:
+                raise failure
+    finally:
+        stepper.stop()
     meta = {
         "duration_s": nstep * dt,
         "commanded_speed_mps": gait.speed,

@@ -1,6 +1,8 @@
 from __future__ import annotations
 
 import dataclasses
+import sys
+import threading
 
 import mujoco
 import numpy as np
@@ -86,9 +88,28 @@ def test_every_gait_runs_two_seconds_without_warning(scene, name):
 def test_divergence_names_the_time(scene):
     model = scene.__copy__()
     model.opt.timestep = 0.02  # 40x the design step: the servos blow up
+    switch = sys.getswitchinterval()
     with pytest.raises(SimulationError, match=r"t = \d+\.\d+ s") as info:
-        sim.run(model, G.load_gait("trot"), 3.0)
+        sim.run(model, G.load_gait("trot"), 3.0, chunk_seconds=0.1)
     assert info.value.time_s is not None and info.value.time_s < 3.0
+    # The stepping thread, chunks ahead of the failed one, is stopped and the interpreter's
+    # switch interval given back.
+    assert not [t for t in threading.enumerate() if t.name == "quadsim-rollout"]
+    assert sys.getswitchinterval() == switch
+
+
+def test_error_in_on_chunk_stops_the_stepping_thread(scene):
+    seen = []
+
+    def fail(chunk):
+        seen.append(len(chunk))
+        if len(seen) == 2:
+            raise OSError("disk full")
+
+    with pytest.raises(OSError, match="disk full"):
+        sim.run(scene, G.load_gait("trot"), 2.0, chunk_seconds=0.2, on_chunk=fail)
+    assert seen == [400, 400]
+    assert not [t for t in threading.enumerate() if t.name == "quadsim-rollout"]
 
 
 def test_fall_is_detected(scene):
