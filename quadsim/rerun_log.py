@@ -21,7 +21,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from quadsim.params import JOINTS, LEGS
-from quadsim.sim import Record
+from quadsim.sim import Record, concat
 
 APP_ID = "quadsim"
 PAPER_FIGURES = (
@@ -125,6 +125,120 @@ def body_poses(model: mujoco.MjModel, qpos: np.ndarray) -> tuple[list[str], np.n
     return names, pos, quat
 
 
+class RrdLog:
+    """Streaming ``.rrd`` writer: each chunk of a run is sent as it is simulated.
+
+    Args:
+      path: Output file.
+      model: The scene model (meshes and kinematics).
+      sample_period: Time between recorded samples [s] (timestep x record_every).
+      frame_rate: Rate of the 3D transforms [Hz]; plots keep every recorded sample.
+      recording_id: Fixed id, so the same run gives the same recording.
+      spawn: Also stream to a freshly spawned Rerun viewer.
+      batch_seconds: Chunks are sent once this much simulated time has gathered [s].
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        model: mujoco.MjModel,
+        *,
+        sample_period: float,
+        frame_rate: float = 60.0,
+        recording_id: str = "quadsim-run",
+        spawn: bool = False,
+        batch_seconds: float = 5.0,
+    ) -> None:
+        self.path = Path(path)
+        self.model = model
+        self._stream = rr.RecordingStream(APP_ID, recording_id=recording_id)
+        bp = blueprint()
+        if spawn:
+            self._stream.spawn(default_blueprint=bp)
+        self._stream.save(self.path, default_blueprint=bp)
+        log_static(self._stream, model)
+        self._frame_step = max(1, int(round(1.0 / (frame_rate * sample_period))))
+        self._samples = 0
+        self._path_points: list[np.ndarray] = []
+        # Each send costs ~0.1 ms of Python per series whatever its length: five simulated
+        # seconds per send instead of one took a 20 s trot's .rrd from 0.26 to 0.18 s of CPU
+        # (docs/performance.md).
+        self.batch_samples = max(1, int(round(batch_seconds / sample_period)))
+        self._pending: list[Record] = []
+        self._pending_samples = 0
+        self.closed = False
+
+    def write(self, rec: Record) -> None:
+        """Take the samples of one chunk; they are sent with the next full batch."""
+        if len(rec) == 0:
+            return
+        self._pending.append(rec)
+        self._pending_samples += len(rec)
+        if self._pending_samples >= self.batch_samples:
+            self.flush()
+
+    def flush(self) -> None:
+        """Send every sample taken so far."""
+        if not self._pending:
+            return
+        rec = self._pending[0] if len(self._pending) == 1 else concat(self._pending)
+        self._pending, self._pending_samples = [], 0
+        self._send(rec)
+
+    def _send(self, rec: Record) -> None:
+        """Send one batch: scalars, and 3D frames at the frame rate."""
+        n = len(rec)
+        stream = self._stream
+        tcol = _time_column(rec.time)
+        for j, joint in enumerate(JOINTS):
+            for name, arr in (("torque", rec.torque), ("angle", rec.q), ("setpoint", rec.q_ref)):
+                stream.send_columns(
+                    f"joints/{joint}/{name}",
+                    indexes=[tcol],
+                    columns=rr.Scalars.columns(scalars=arr[:, j]),
+                )
+        for i, leg in enumerate(LEGS):
+            stream.send_columns(
+                f"feet/{leg}/normal_force",
+                indexes=[tcol],
+                columns=rr.Scalars.columns(scalars=rec.foot_force[:, i]),
+            )
+        # Frames on the run's own sample grid, whatever the chunk boundaries.
+        frames = np.arange((-self._samples) % self._frame_step, n, self._frame_step)
+        self._samples += n
+        if frames.size == 0:
+            return
+        names, pos, quat = body_poses(self.model, rec.qpos(self.model, frames))
+        fcol = _time_column(rec.time[frames])
+        for b, name in enumerate(names):
+            stream.send_columns(
+                f"world/{name}",
+                indexes=[fcol],
+                columns=rr.Transform3D.columns(translation=pos[:, b], quaternion=_xyzw(quat[:, b])),
+            )
+        self._path_points.append(rec.trunk_pos[frames])
+
+    def close(self) -> Path:
+        """Log the trunk's path and finish the file (footer included).
+
+        Returns:
+          The path written.
+        """
+        if not self.closed:
+            self.flush()
+            if self._path_points:
+                self._stream.log(
+                    "world/trunk_path",
+                    rr.LineStrips3D(
+                        [np.concatenate(self._path_points)], colors=[[255, 140, 0]], radii=[0.004]
+                    ),
+                    static=True,
+                )
+            rr.disconnect(recording=self._stream)
+            self.closed = True
+        return self.path
+
+
 def write_rrd(
     path: str | Path,
     rec: Record,
@@ -134,60 +248,24 @@ def write_rrd(
     recording_id: str = "quadsim-run",
     spawn: bool = False,
 ) -> Path:
-    """Write ``rec`` to an ``.rrd`` file with its blueprint (optionally also to a live viewer).
-
-    Args:
-      path: Output file.
-      rec: The run's record.
-      model: The scene model (meshes and kinematics).
-      frame_rate: Rate of the 3D transforms [Hz]; plots keep every recorded sample.
-      recording_id: Fixed id, so the same run gives the same recording.
-      spawn: Also stream to a freshly spawned Rerun viewer.
+    """Write a whole record to an ``.rrd`` file with its blueprint (see :class:`RrdLog`).
 
     Returns:
       The path written.
     """
-    path = Path(path)
-    stream = rr.RecordingStream(APP_ID, recording_id=recording_id)
-    bp = blueprint()
-    if spawn:
-        stream.spawn(default_blueprint=bp)
-    stream.save(path, default_blueprint=bp)
-    log_static(stream, model)
-    tcol = _time_column(rec.time)
-    for j, joint in enumerate(JOINTS):
-        for name, arr in (("torque", rec.torque), ("angle", rec.q), ("setpoint", rec.q_ref)):
-            stream.send_columns(
-                f"joints/{joint}/{name}",
-                indexes=[tcol],
-                columns=rr.Scalars.columns(scalars=arr[:, j]),
-            )
-        # Hand each joint's columns to the file before building the next: peak memory stays
-        # near one series instead of all 36 (issue #6 memory target).
-        stream.flush()
-    for i, leg in enumerate(LEGS):
-        stream.send_columns(
-            f"feet/{leg}/normal_force",
-            indexes=[tcol],
-            columns=rr.Scalars.columns(scalars=rec.foot_force[:, i]),
-        )
-    step = max(1, int(round(1.0 / (frame_rate * rec.timestep * rec.meta.get("record_every", 1)))))
-    frames = np.arange(0, len(rec), step)
-    names, pos, quat = body_poses(model, rec.qpos(model, frames))
-    fcol = _time_column(rec.time[frames])
-    for b, name in enumerate(names):
-        stream.send_columns(
-            f"world/{name}",
-            indexes=[fcol],
-            columns=rr.Transform3D.columns(translation=pos[:, b], quaternion=_xyzw(quat[:, b])),
-        )
-    stream.log(
-        "world/trunk_path",
-        rr.LineStrips3D([rec.trunk_pos[frames]], colors=[[255, 140, 0]], radii=[0.004]),
-        static=True,
+    period = rec.timestep * rec.meta.get("record_every", 1)
+    log = RrdLog(
+        path,
+        model,
+        sample_period=period,
+        frame_rate=frame_rate,
+        recording_id=recording_id,
+        spawn=spawn,
     )
-    rr.disconnect(recording=stream)
-    return path
+    per = log.batch_samples  # whole batches, as a run sends them
+    for k in range(0, len(rec), per):
+        log.write(rec.slice(slice(k, k + per)))
+    return log.close()
 
 
 def read_scalars(path: str | Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:

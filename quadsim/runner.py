@@ -9,8 +9,6 @@ succeeded; a run that fails keeps what it recorded as ``<name>.INCOMPLETE.mcap``
 
 from __future__ import annotations
 
-import ctypes
-import gc
 import json
 import math
 import sys
@@ -20,12 +18,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import mujoco
-import numpy as np
 
 from quadsim import analysis, contact, mcap_log, sim
 from quadsim import gait as gait_mod
 from quadsim import model as model_mod
-from quadsim.errors import ConfigError, ReachError, SimulationError
+from quadsim.errors import ConfigError, ReachError
 from quadsim.params import DEFAULT_PARAMS_PATH, RobotParams, load_params
 
 OUR_FILES = (
@@ -90,20 +87,6 @@ def prepare_output(out_dir: Path, name: str, overwrite: bool, reusable: bool) ->
         raise ConfigError(f"--out {out_dir}: cannot create the folder ({exc.strerror})") from None
     for p in old:  # never leave an older run's file beside a new one
         p.unlink()
-
-
-def _release_heap() -> None:
-    """Hand freed heap back to the OS before the .rrd is built.
-
-    Encoding a run's MCAP leaves ~100 MB of freed small blocks in glibc's heap on a 60 s run;
-    malloc_trim returns them (measured peak 386 -> 300 MB), which keeps long runs within the
-    memory target of docs/performance.md. A no-op where glibc is absent.
-    """
-    gc.collect()
-    try:
-        ctypes.CDLL("libc.so.6").malloc_trim(0)
-    except (OSError, AttributeError):
-        pass
 
 
 class _Progress:
@@ -211,15 +194,6 @@ def check_run(gait: gait_mod.Gait, duration: float, record_every: int, timestep:
         )
 
 
-def _empty_record(model: mujoco.MjModel, gait: gait_mod.Gait) -> sim.Record:
-    """A record without samples, for the log of a run that failed in its first chunk."""
-    widths = {"time": (), "trunk_pos": (3,), "trunk_quat": (4,)}
-    widths.update({k: (3,) for k in ("trunk_linvel", "trunk_angvel")})
-    widths.update({k: (4,) for k in ("foot_force", "contact", "stance", "phase")})
-    arrays = {k: np.zeros((0, *widths.get(k, (12,)))) for k in sim.ARRAY_FIELDS}
-    return sim.Record(**arrays, timestep=float(model.opt.timestep), gait=gait)
-
-
 def _json_safe(value: object) -> object:
     """``value`` with non-finite floats as None: JSON has no NaN (e.g. a leg never swung)."""
     if isinstance(value, dict):
@@ -229,6 +203,69 @@ def _json_safe(value: object) -> object:
     if isinstance(value, float) and not math.isfinite(value):
         return None
     return value
+
+
+class _Logs:
+    """The run's MCAP and .rrd writers, fed chunk by chunk as the run is simulated.
+
+    ``sim.run`` calls them while MuJoCo steps the next chunks in its own thread
+    (``sim.LOOKAHEAD``), so writing costs little wall time beside stepping
+    (docs/performance.md). Files are ``<name>.mcap.partial`` and ``<name>.rrd.partial`` until
+    :meth:`close`.
+    """
+
+    def __init__(
+        self,
+        out_dir: Path,
+        name: str,
+        model: mujoco.MjModel,
+        *,
+        mcap_metadata: dict | None,
+        rerun: bool,
+        sample_period: float,
+        spawn: bool,
+    ) -> None:
+        self.out_dir, self.name = out_dir, name
+        self.sinks: dict[str, object] = {}
+        if mcap_metadata is not None:
+            self.sinks["mcap"] = mcap_log.McapLog(out_dir / f"{name}.mcap", mcap_metadata)
+        if rerun:
+            from quadsim import rerun_log  # rerun-sdk's import is slow: pay it only when used
+
+            self.sinks["rrd"] = rerun_log.RrdLog(
+                out_dir / f"{name}.rrd.partial", model, sample_period=sample_period, spawn=spawn
+            )
+        self.busy = {kind: 0.0 for kind in self.sinks}
+        """Wall time spent in each writer [s]."""
+
+    def write(self, chunk: sim.Record) -> None:
+        """Write one chunk to every log."""
+        for kind, sink in self.sinks.items():
+            t = time.perf_counter()
+            sink.write(chunk)
+            self.busy[kind] += time.perf_counter() - t
+
+    def close(self, ok: bool) -> dict[str, Path]:
+        """Finish the files under their final names, or as INCOMPLETE when the run failed.
+
+        Returns:
+          The files, by kind ('mcap', 'rrd').
+        """
+        paths: dict[str, Path] = {}
+        for kind, sink in self.sinks.items():
+            try:
+                if kind == "mcap":
+                    paths[kind] = sink.close(ok=ok)
+                else:
+                    sink.close()
+                    final = f"{self.name}.rrd" if ok else f"{self.name}.INCOMPLETE.rrd"
+                    paths[kind] = sink.path.replace(self.out_dir / final)
+            except Exception:
+                if ok:
+                    raise
+                # The run's own error is on its way up; a writer that cannot finish (e.g. a
+                # full disk) leaves its .partial file, which never looks complete.
+        return paths
 
 
 def run(
@@ -274,77 +311,51 @@ def run(
     wall["setup"] = time.perf_counter() - t0
 
     paths: dict[str, Path] = {}
-    log = (
-        mcap_log.McapLog(out_dir / f"{name}.mcap", {"gait": gait.name, "duration_s": duration})
-        if write_mcap
-        else None
+    t = time.perf_counter()
+    logs = _Logs(
+        out_dir,
+        name,
+        model,
+        mcap_metadata={"gait": gait.name, "duration_s": duration} if write_mcap else None,
+        rerun=write_rerun,
+        sample_period=float(model.opt.timestep) * record_every,
+        spawn=spawn,
     )
+    wall["setup"] += time.perf_counter() - t
     bar = _Progress(duration, progress)
-    chunks: list[sim.Record] = []
-    # Each simulated second is written and flushed as soon as it exists. A writer thread
-    # overlapping the rollout was tried: it saved under 20% of the wall time and added 90 MB
-    # of peak memory to a 60 s run (docs/performance.md).
-    busy = [0.0]
-
-    def write(chunk: sim.Record) -> None:
-        t = time.perf_counter()
-        log.write(chunk)
-        busy[0] += time.perf_counter() - t
 
     def chunk_done(chunk: sim.Record) -> None:
         if len(chunk) == 0:  # record_every longer than a chunk: nothing kept from this one
             return
-        chunks.append(chunk)
-        if log is not None:
-            write(chunk)
+        logs.write(chunk)
         if on_chunk is not None:
             on_chunk(chunk)
         bar(float(chunk.time[-1] + chunk.timestep))
 
     t_sim = time.perf_counter()
     try:
-        try:
-            record = sim.run(
-                model,
-                gait,
-                duration,
-                record_every=record_every,
-                on_chunk=chunk_done,
-                max_speed=params.servo.max_speed,
-            )
-            wall["simulate"] = time.perf_counter() - t_sim - busy[0]
-            t = time.perf_counter()
-            # Before any file gets its final name: a run whose summary fails is incomplete.
-            summ = analysis.summary(record, params.mass.total)
-            wall["summary"] = time.perf_counter() - t
-        except BaseException:
-            bar.close()
-            if log is not None:  # keep every chunk written so far, marked incomplete
-                paths["mcap"] = log.close(ok=False)
-            raise
-    except SimulationError:
-        if write_rerun:  # also when the first chunk failed: the file says the run did not finish
-            from quadsim import rerun_log
-
-            partial = sim.concat(chunks) if chunks else _empty_record(model, gait)
-            rerun_log.write_rrd(out_dir / f"{name}.INCOMPLETE.rrd", partial, model)
+        record = sim.run(
+            model,
+            gait,
+            duration,
+            record_every=record_every,
+            on_chunk=chunk_done,
+            max_speed=params.servo.max_speed,
+        )
+        wall["simulate"] = time.perf_counter() - t_sim
+        t = time.perf_counter()
+        # Before any file gets its final name: a run whose summary fails is incomplete.
+        summ = analysis.summary(record, params.mass.total)
+        wall["summary"] = time.perf_counter() - t
+    except BaseException:
+        bar.close()
+        paths.update(logs.close(ok=False))  # every chunk handed over, marked incomplete
         raise
     bar.close()
-    wall["mcap"] = busy[0]
-    if log is not None:
-        t = time.perf_counter()
-        paths["mcap"] = log.close(ok=True)
-        wall["mcap"] += time.perf_counter() - t
-        _release_heap()
-    if write_rerun:
-        from quadsim import rerun_log  # rerun-sdk import is slow; pay it only when used
-
-        t = time.perf_counter()
-        rrd = out_dir / f"{name}.rrd"
-        tmp = rrd.with_name(rrd.name + ".partial")  # a killed writer leaves no trot.rrd
-        rerun_log.write_rrd(tmp, record, model, spawn=spawn)
-        paths["rrd"] = tmp.replace(rrd)
-        wall["rerun"] = time.perf_counter() - t
+    t = time.perf_counter()
+    paths.update(logs.close(ok=True))
+    wall["log_close"] = time.perf_counter() - t
+    wall.update({f"{k}_busy": v for k, v in logs.busy.items()})
     t = time.perf_counter()
     summary_path = out_dir / "summary.json"
     tmp = summary_path.with_suffix(".json.partial")
