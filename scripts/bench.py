@@ -48,7 +48,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, default=20.0)
     parser.add_argument("--skip-memory", action="store_true")
     parser.add_argument("--skip-sweep", action="store_true")
+    parser.add_argument(
+        "--pairs", type=int, default=3, help="runs with and without logs (default 3)"
+    )
     args = parser.parse_args(argv)
+    if not 3.0 <= args.duration <= 600.0:
+        parser.error(f"--duration {args.duration:g}: valid range [3, 600] s")
+    if args.pairs < 1:
+        parser.error(f"--pairs {args.pairs}: valid range >= 1")
 
     model = model_mod.load_scene()
     gait = gait_mod.load_gait("trot")
@@ -58,31 +65,62 @@ def main(argv: list[str] | None = None) -> int:
     sp = gait_mod.setpoints(gait, sim.leg_geometries(model), np.arange(n) * dt)
     t_gait = time.perf_counter() - t
     ctrl = sim.servo_controls(model, sp.q, np.clip(sp.qd, -30, 30))
-    raw = min(raw_stepping(model, ctrl) for _ in range(3))
     print(f"model: {model.nq} qpos, {model.nv} dof, timestep {dt * 1e3:.2f} ms")
+
+    t = time.perf_counter()
+    import rerun  # noqa: F401 - a once-per-process cost, not one of the run's stages
+
+    print(f"import rerun-sdk: {time.perf_counter() - t:.3f} s (once per process, not counted)")
+    # Paired runs, alternating with and without the logs: the machine is shared, so the
+    # medians of three pairs are quoted, and the logging share is what the logs add.
+    raws, full, bare, walls = [], [], [], []
+    for _ in range(args.pairs):
+        raws.append(raw_stepping(model, ctrl))
+        for logs, times in ((True, full), (False, bare)):
+            with tempfile.TemporaryDirectory() as tmp:
+                t = time.perf_counter()
+                result = runner.run(
+                    gait,
+                    args.duration,
+                    Path(tmp) / "run",
+                    progress=False,
+                    write_mcap=logs,
+                    write_rerun=logs,
+                )
+                times.append(time.perf_counter() - t)
+                if logs:
+                    walls.append(result.wall_s)
+                    sizes = {k: p.stat().st_size for k, p in result.paths.items()}
+    raw, total, nolog = (float(np.median(x)) for x in (raws, full, bare))
+    ratio = float(np.median(np.divide(full, raws)))
     print(
         f"raw stepping: {n} steps in {raw:.3f} s = {n / raw:,.0f} steps/s "
-        f"({raw / args.duration * 1e3:.1f} ms per simulated second)"
+        f"({raw / args.duration * 1e3:.1f} ms per simulated second; median of "
+        f"{', '.join(f'{x:.3f}' for x in raws)})"
     )
-
-    with tempfile.TemporaryDirectory() as tmp:
-        t = time.perf_counter()
-        result = runner.run(gait, args.duration, Path(tmp) / "run", progress=False)
-        total = time.perf_counter() - t
-        w = result.wall_s
-        sizes = {k: p.stat().st_size for k, p in result.paths.items()}
-    logging_wall = w.get("mcap", 0.0) + w.get("rerun", 0.0)
-    print(f"pipeline, {args.duration:g} s trot with MCAP + Rerun + summary: {total:.3f} s")
-    print(f"  gait generation      {t_gait:7.3f} s (inside 'simulate')")
-    print(f"  simulate             {w['simulate']:7.3f} s (setpoints + rollout + checks)")
-    print(f"  MCAP                 {w.get('mcap', 0):7.3f} s (encode + write + flush per chunk)")
-    print(f"  Rerun                {w.get('rerun', 0):7.3f} s")
-    print(f"  summary              {w['summary']:7.3f} s")
-    print(f"  setup                {w['setup']:7.3f} s")
+    w = {k: float(np.median([x[k] for x in walls])) for k in walls[0]}
+    added = total - nolog
     print(
-        f"  logging (MCAP + Rerun): {logging_wall:.3f} s = "
-        f"{100 * logging_wall / total:.1f}% of the total"
+        f"pipeline, {args.duration:g} s trot with MCAP + Rerun + summary: {total:.3f} s "
+        f"(median of {args.pairs}: {', '.join(f'{x:.3f}' for x in full)})"
     )
+    print(f"  setup                {w['setup']:7.3f} s (model, checks, output folder, writers)")
+    print(
+        f"  simulate             {w['simulate']:7.3f} s (setpoints, rollout, checks, and "
+        "the logs of each chunk while the next ones step)"
+    )
+    print(f"    of which gait generation {t_gait:.3f} s (setpoints of the whole run, alone)")
+    print(f"  summary              {w['summary']:7.3f} s (envelope + summary.json)")
+    print(f"  close the logs       {w['log_close']:7.3f} s (MCAP summary, .rrd footer, renames)")
+    print(
+        f"    of which writing the logs: MCAP {w['mcap_busy']:.3f} s, "
+        f"Rerun {w['rrd_busy']:.3f} s (beside the stepping thread)"
+    )
+    print(
+        f"same run without MCAP and Rerun: {nolog:.3f} s (median of "
+        f"{', '.join(f'{x:.3f}' for x in bare)})"
+    )
+    print(f"logging adds {added:.3f} s = {100 * added / total:.1f}% of the total")
     print(f"real-time factor: {args.duration / total:.1f}x")
     for kind, size in sizes.items():
         print(f"file {kind}: {size / 1e6:.2f} MB")
@@ -132,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
             f"(min {min(ratios):.2f}, max {max(ratios):.2f})"
         )
 
-    print(f"pipeline/raw ratio: {total / raw:.2f}")
+    print(f"pipeline/raw ratio: {ratio:.2f} (median of the paired ratios)")
     return 0
 
 
