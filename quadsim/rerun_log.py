@@ -217,6 +217,10 @@ class RrdLog:
                 columns=rr.Transform3D.columns(translation=pos[:, b], quaternion=_xyzw(quat[:, b])),
             )
         self._path_points.append(rec.trunk_pos[frames])
+        # Wait until this batch is in the file: the SDK's writer thread can fall behind on a
+        # busy machine, and the recording would pile up in memory (a 60 s trot once peaked
+        # at 395 MB instead of 310 MB without this).
+        stream.flush()
 
     def close(self) -> Path:
         """Log the trunk's path and finish the file (footer included).

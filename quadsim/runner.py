@@ -16,6 +16,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import mujoco
 
@@ -24,6 +25,9 @@ from quadsim import gait as gait_mod
 from quadsim import model as model_mod
 from quadsim.errors import ConfigError, ReachError
 from quadsim.params import DEFAULT_PARAMS_PATH, RobotParams, load_params
+
+if TYPE_CHECKING:
+    from quadsim import rerun_log
 
 OUR_FILES = (
     "summary.json",
@@ -226,21 +230,27 @@ class _Logs:
         spawn: bool,
     ) -> None:
         self.out_dir, self.name = out_dir, name
-        self.sinks: dict[str, object] = {}
-        if mcap_metadata is not None:
-            self.sinks["mcap"] = mcap_log.McapLog(out_dir / f"{name}.mcap", mcap_metadata)
+        self.mcap = (
+            mcap_log.McapLog(out_dir / f"{name}.mcap", mcap_metadata)
+            if mcap_metadata is not None
+            else None
+        )
+        self.rrd = None
         if rerun:
             from quadsim import rerun_log  # rerun-sdk's import is slow: pay it only when used
 
-            self.sinks["rrd"] = rerun_log.RrdLog(
+            self.rrd = rerun_log.RrdLog(
                 out_dir / f"{name}.rrd.partial", model, sample_period=sample_period, spawn=spawn
             )
-        self.busy = {kind: 0.0 for kind in self.sinks}
-        """Wall time spent in each writer [s]."""
+        self.busy = {kind: 0.0 for kind, sink in self._sinks()}
+        """Wall time spent in each writer [s], by kind ('mcap', 'rrd')."""
+
+    def _sinks(self) -> list[tuple[str, mcap_log.McapLog | rerun_log.RrdLog]]:
+        return [(k, s) for k, s in (("mcap", self.mcap), ("rrd", self.rrd)) if s is not None]
 
     def write(self, chunk: sim.Record) -> None:
         """Write one chunk to every log."""
-        for kind, sink in self.sinks.items():
+        for kind, sink in self._sinks():
             t = time.perf_counter()
             sink.write(chunk)
             self.busy[kind] += time.perf_counter() - t
@@ -252,9 +262,9 @@ class _Logs:
           The files, by kind ('mcap', 'rrd').
         """
         paths: dict[str, Path] = {}
-        for kind, sink in self.sinks.items():
+        for kind, sink in self._sinks():
             try:
-                if kind == "mcap":
+                if isinstance(sink, mcap_log.McapLog):
                     paths[kind] = sink.close(ok=ok)
                 else:
                     sink.close()
