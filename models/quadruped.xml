@@ -1,7 +1,7 @@
 <mujoco model="quadsim_quadruped">
   <compiler angle="radian" meshdir="meshes"/>
 
-  <option timestep="0.0005" integrator="implicitfast" cone="elliptic" iterations="50" ls_iterations="20"/>
+  <option timestep="0.0005" cone="elliptic" iterations="50" ls_iterations="20"/>
 
   <size nkey="1"/>
 
@@ -9,15 +9,15 @@
     <default class="quadruped">
       <geom friction="0.61" solref="0.00691873 0.74145" solimp="0.95"/>
       <default class="abduction">
-        <joint range="-0.8 0.8" axis="1 0 0" limited="true"/>
+        <joint range="-0.8 0.8" armature="0.0331846" axis="1 0 0" limited="true"/>
         <general ctrlrange="-1.75493 1.75493" ctrllimited="true" forcelimited="true" forcerange="-200 200" input="pos" biastype="affine" gainprm="2085.05" biasprm="0 -2085.05 -66.3692"/>
       </default>
       <default class="hip">
-        <joint range="-2 2" axis="0 1 0" limited="true"/>
+        <joint range="-2 2" armature="0.0330622" axis="0 1 0" limited="true"/>
         <general ctrlrange="-2.95493 2.95493" ctrllimited="true" forcelimited="true" forcerange="-200 200" input="pos" biastype="affine" gainprm="2077.36" biasprm="0 -2077.36 -66.1245"/>
       </default>
       <default class="knee">
-        <joint range="-2.7 0.1" axis="0 1 0" limited="true"/>
+        <joint range="-2.7 0.1" armature="0.00813973" axis="0 1 0" limited="true"/>
         <general ctrlrange="-3.65493 1.05493" ctrllimited="true" forcelimited="true" forcerange="-200 200" input="pos" biastype="affine" gainprm="511.435" biasprm="0 -511.435 -16.2795"/>
       </default>
       <default class="visual">

@@ -26,6 +26,7 @@ from quadsim.geometry import MassProperties
 from quadsim.params import (
     GRAVITY,
     JOINT_ROLES,
+    JOINTS,
     LEGS,
     MODELS_DIR,
     RobotParams,
@@ -220,6 +221,11 @@ def build(params: RobotParams | None = None, materials: MaterialTable | None = N
         d.joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
         kp, kv = gains[role]
         d.actuator.set_to_position(kp=kp, kv=kv)
+        if p.sim.consistent_damping:
+            # Numerical, not a rotor: with Euler the servo damping -kv v is explicit, and an
+            # armature dt kv turns it into -kv v_next for the whole step, contacts included
+            # (params.SimOptions.consistent_damping).
+            d.joint.armature = p.sim.timestep * kv
         # ctrl = setpoint + (kv/kp) * velocity feed-forward (quadsim.sim), so the control range
         # is the joint range widened by what the feed-forward can add at the speed limit.
         lo, hi = getattr(p.ranges, role)
@@ -404,6 +410,27 @@ def scene_spec(proto: Prototype) -> mujoco.MjSpec:
 def compile_scene(params: RobotParams | None = None) -> mujoco.MjModel:
     """Compile robot + ground straight from parameters (no files written)."""
     return scene_spec(build(params)).compile()
+
+
+def set_consistent_damping(model: mujoco.MjModel) -> mujoco.MjModel:
+    """Set each servoed joint's armature to timestep x kv (``SimOptions.consistent_damping``).
+
+    For a compiled quadsim model whose ``opt.timestep`` or servo gains were edited in place;
+    building from parameters does this by itself.
+
+    Returns:
+      The same model.
+
+    Raises:
+      ConfigError: The model does not use the Euler integrator the scheme needs.
+    """
+    if model.opt.integrator != mujoco.mjtIntegrator.mjINT_EULER:
+        name = mujoco.mjtIntegrator(model.opt.integrator).name
+        raise ConfigError(f"integrator {name}: consistent servo damping needs mjINT_EULER")
+    for joint in JOINTS:
+        kv = -model.actuator_biasprm[model.actuator(joint).id, 2]
+        model.dof_armature[model.joint(joint).dofadr[0]] = model.opt.timestep * kv
+    return model
 
 
 def robot_xml(proto: Prototype) -> str:

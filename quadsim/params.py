@@ -178,9 +178,19 @@ class SimOptions:
     timestep: float = field(default=0.0005, metadata=spec(1e-5, 0.01))
     """Integration step [s]."""
     integrator: str = field(
-        default="implicitfast", metadata=spec(choices=("Euler", "RK4", "implicit", "implicitfast"))
+        default="Euler", metadata=spec(choices=("Euler", "RK4", "implicit", "implicitfast"))
     )
-    """MuJoCo integrator; implicitfast integrates the servo damping implicitly."""
+    """MuJoCo integrator. With ``consistent_damping`` it must be Euler, which then integrates
+    the servo damping implicitly through the joints' armature."""
+    consistent_damping: bool = True
+    """Integrate the servos' damping implicitly in a way MuJoCo's contact solver sees too: the
+    Euler integrator with a joint armature of timestep x kv on every servoed joint, so that
+    (M + dt Kv) qacc = f(q, v) + J^T f_c is implicitfast's damping step with the contact
+    impulse sized for the same matrix. With ``implicitfast`` MuJoCo solves the contacts
+    against the bare M (MuJoCo issue #3443): a landing foot then weighs 0.54 instead of
+    1.27 kg and the peaks at 0.5 ms are 28% below the small-step limit instead of 10%
+    (docs/performance.md). The armature is numerical (it vanishes with dt): the Lagrange
+    model and the logged torques leave it out."""
     cone: str = field(default="elliptic", metadata=spec(choices=("pyramidal", "elliptic")))
     """Friction cone; elliptic is the Coulomb cone itself."""
     iterations: int = field(default=50, metadata=spec(1, 1000))
@@ -249,6 +259,12 @@ def validate(p: RobotParams) -> None:
     Raises:
       ConfigError: Naming the offending key and the valid range.
     """
+    if p.sim.consistent_damping and p.sim.integrator != "Euler":
+        raise ConfigError(
+            f"sim.integrator = {p.sim.integrator!r} with sim.consistent_damping = true; valid: "
+            "'Euler' (the armature makes it implicit in the servo damping), or set "
+            "sim.consistent_damping = false to use another integrator"
+        )
     m = p.mass
     if abs(m.parts_sum - m.total) > 1e-6:
         raise ConfigError(

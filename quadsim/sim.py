@@ -171,6 +171,40 @@ def leg_geometries(model: mujoco.MjModel) -> dict[str, LegGeometry]:
     return {leg: LegGeometry.from_model(model, leg) for leg in LEGS}
 
 
+def damping_scheme(model: mujoco.MjModel) -> str:
+    """How a quadsim model integrates its servos' damping.
+
+    Returns:
+      'consistent' (Euler with armature = timestep x kv, ``SimOptions.consistent_damping``),
+      'implicit' (MuJoCo's implicit or implicitfast integrator) or 'explicit'.
+
+    Raises:
+      ConfigError: The armature was set for another timestep than the model's (the timestep
+        was changed after the model was built).
+    """
+    layout = _Layout.of(model)
+    kv = -model.actuator_biasprm[layout.actuator, 2]
+    armature = model.dof_armature[layout.joint_dof]
+    if model.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER and np.any(armature > 0):
+        dt = float(model.opt.timestep)
+        # The MJCF keeps 6 significant digits of both numbers.
+        if not np.allclose(armature, dt * kv, rtol=1e-5, atol=0.0):
+            built = float(np.median(armature / kv))
+            raise ConfigError(
+                f"model.opt.timestep = {dt:g} s but the joints' armature (consistent servo "
+                f"damping) was set for {built:g} s (or the servo gains were changed): build "
+                f"the model with sim.timestep = {dt:g}, or call "
+                "quadsim.model.set_consistent_damping(model) after editing it"
+            )
+        return "consistent"
+    if model.opt.integrator in (
+        mujoco.mjtIntegrator.mjINT_IMPLICIT,
+        mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+    ):
+        return "implicit"
+    return "explicit"
+
+
 def servo_controls(model: mujoco.MjModel, q_ref: np.ndarray, qd_ref: np.ndarray) -> np.ndarray:
     """Actuator controls that realise PD with velocity feed-forward, shape (N, nu)."""
     layout = _Layout.of(model)
@@ -341,14 +375,19 @@ def run(
     check_reach(gait, geoms)
     nstep = int(round(duration / dt))
     time = np.arange(nstep) * dt
-    implicit = model.opt.integrator in (
+    kv = -model.actuator_biasprm[layout.actuator, 2]
+    consistent = damping_scheme(model) == "consistent"
+    implicit = consistent or model.opt.integrator in (
         mujoco.mjtIntegrator.mjINT_IMPLICIT,
         mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
     )
-    kv = -model.actuator_biasprm[layout.actuator, 2]
     implicit_kv = kv if implicit else np.zeros(12)
     limited = model.actuator_forcelimited[layout.actuator].astype(bool)
-    force_limit = np.where(limited, model.actuator_forcerange[layout.actuator, 1], np.inf)
+    # The armature of the consistent scheme acts whether or not the servo force is clamped;
+    # implicitfast drops the damping derivative of a clamped actuator.
+    force_limit = np.where(
+        limited & (not consistent), model.actuator_forcerange[layout.actuator, 1], np.inf
+    )
     trunk_half = float(model.geom("trunk_collision").size[2])
     min_height = trunk_half + 0.01
 
@@ -431,10 +470,11 @@ def run(
                 rows = rows[time[start + rows] < limit - 0.5 * dt]
             k0, k1 = filled, filled + rows.size
             s = sensor[rows]
-            # With an implicit integrator the servo damping acts at the end-of-step velocity:
-            # the torque that moved the joint during step k is the sensor's minus
-            # kv * (v[k+1] - v[k]) (MuJoCo docs, "Numerical integration"; docs/dynamics.md).
-            # A force-clamped actuator has no velocity derivative, so MuJoCo integrates it
+            # With implicit servo damping it acts at the end-of-step velocity: the torque that
+            # moved the joint during step k is the sensor's minus kv * (v[k+1] - v[k])
+            # (MuJoCo docs, "Numerical integration"; docs/dynamics.md). In the consistent
+            # scheme that share is the armature's reaction dt kv qacc. With implicitfast a
+            # force-clamped actuator has no velocity derivative, so MuJoCo integrates it
             # explicitly and its sensor reading is already the applied torque.
             vel = sensor[:, layout.vel]
             vel_next = np.vstack([vel[1:], state[-1:, 1 + nq + layout.joint_dof]])

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from quadsim import kinematics as kin
+from quadsim import sim
 from quadsim.dynamics import LINKS, LegDynamics, LinkInertials, fixed_trunk_model
 from quadsim.errors import ConfigError
 from quadsim.model import load_scene
@@ -488,24 +489,26 @@ def test_servo_torques_equal_inverse_dynamics(servo_run):
 
 
 def test_applied_motion_needs_the_implicit_damping_torque(servo_run):
-    # The acceleration the integrator applied is not qacc: implicitfast evaluates the servo
-    # damping at the end-of-step velocity, so the torque that moved the leg is
-    # sensor + dt * (d torque / d qd) * a, with d torque / d qd = gear^2 * biasprm[2] = -kv.
-    # Eq. 9 with the applied acceleration reproduces that torque, and not the sensor reading.
+    # The model integrates the servo damping implicitly through a numerical armature dt kv
+    # (SimOptions.consistent_damping): Euler applies qacc itself, but qacc solves
+    # (M + dt Kv) qacc = sensor - c, so the torque that moved the rigid leg is
+    # sensor - dt kv qacc = sensor - kv (v[k+1] - v[k]), the torque quadsim logs. Eq. 9 of the
+    # rigid leg (no armature) with the applied acceleration reproduces it, not the sensor.
     model, joints, log, _ = servo_run
-    assert model.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    assert sim.damping_scheme(model) == "consistent"
     dt = model.opt.timestep
+    np.testing.assert_allclose(log["applied"], log["qacc"], rtol=1e-6, atol=1e-6)
     for leg in LEGS:
         dyn = LegDynamics.from_model(model, leg)
         dofs = _dofs(model, leg)
         cols = [joints.index(f"{leg}_{role}") for role in JOINT_ROLES]
         acts = [model.actuator(f"{leg}_{role}").id for role in JOINT_ROLES]
-        d_torque = model.actuator_gear[acts, 0] ** 2 * model.actuator_biasprm[acts, 2]
+        kv = -(model.actuator_gear[acts, 0] ** 2) * model.actuator_biasprm[acts, 2]
+        np.testing.assert_allclose(model.dof_armature[dofs], dt * kv, rtol=1e-5)  # MJCF: 6 digits
         q, qd, acc = log["q"][:, cols], log["qd"][:, cols], log["applied"][:, cols]
         sensor = log["torque"][:, cols]
-        applied = sensor + dt * d_torque * acc
-        # dof damping is implicit too: the passive torque acts at the end-of-step velocity.
-        predicted = dyn.inverse_dynamics(q, qd, acc) + _drive_terms(model, dofs, qd + dt * acc, acc)
+        applied = sensor - dt * kv * acc
+        predicted = dyn.inverse_dynamics(q, qd, acc) + model.dof_damping[dofs] * qd
         assert np.all(_rel_rms(predicted, applied) <= 0.01)
         # The gap is not small: the raw sensor misses eq. 9 of the real motion by > 5 %.
         assert np.all(_rel_rms(predicted, sensor) > 0.05)

@@ -34,7 +34,11 @@ def _reference(topic: str, rec: sim.Record, k: int) -> bytes:
             "in_contact": rec.contact[k].tolist(),
         }
     elif topic == "/gait_phase":
-        body = {"name": list(LEGS), "stance": rec.stance[k].tolist(), "phase": rec.phase[k].tolist()}
+        body = {
+            "name": list(LEGS),
+            "stance": rec.stance[k].tolist(),
+            "phase": rec.phase[k].tolist(),
+        }
     else:
         body = {
             "position": rec.trunk_pos[k].tolist(),
@@ -60,7 +64,7 @@ def test_messages_are_the_reference_json(record, written):
         reader = make_reader(f, validate_crcs=True)
         for topic in mcap_log.TOPICS:
             seen = 0
-            for _, channel, message in reader.iter_messages(topics=[topic]):
+            for _, _, message in reader.iter_messages(topics=[topic]):
                 k = seen
                 assert message.data == _reference(topic, record, k), (topic, k)
                 assert message.log_time == message.publish_time == round(record.time[k] * 1e9)
@@ -85,9 +89,7 @@ def test_summary_and_indexes(record, written):
         assert times == sorted(times) and len(times) == 4 * len(record)
         # A time window returns only its messages.
         lo, hi = round(record.time[700] * 1e9), round(record.time[899] * 1e9)
-        window = list(
-            reader.iter_messages(topics=["/joint_states"], starting_at=lo, ending_at=hi)
-        )
+        window = list(reader.iter_messages(topics=["/joint_states"], starting_at=lo, ending_at=hi))
         assert len(window) == 200
 
 

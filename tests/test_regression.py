@@ -12,6 +12,7 @@ import pytest
 
 from quadsim import analysis, sim
 from quadsim import gait as G
+from quadsim import model as qmodel
 from quadsim.dynamics import fixed_trunk_model
 from quadsim.params import JOINTS, REPO_ROOT
 
@@ -117,6 +118,7 @@ def test_checks_fail_for_a_robot_lying_on_the_ground(scene, params, geoms):
     model = scene.__copy__()
     model.actuator_gainprm[:, 0] *= 0.01
     model.actuator_biasprm[:, 1:3] *= 0.01
+    qmodel.set_consistent_damping(model)
     rec = sim.run(model, G.load_gait("trot"), 8.0, check_fall=False)
     assert rec.trunk_pos[-1, 2] < 0.2  # it is down (standing, the trunk centre is at 0.43 m)
     failed = _fails(rec, params, geoms)

@@ -163,6 +163,10 @@ def _bad_value(leaf: Leaf) -> st.SearchStrategy:
         if tp is int:
             options.append(st.floats(0.1, 0.9).map(lambda f: 1 + f))  # not an integer
         return st.one_of(*options)
+    if tp is bool:  # TOML writes true/false: 1, "true" and the like are mistakes
+        return st.one_of(
+            st.integers(), st.floats(), st.text(max_size=5), st.lists(st.booleans(), max_size=2)
+        )
     if tp is str:
         non_str = st.one_of(
             st.integers(), st.floats(), st.booleans(), st.lists(st.text(), max_size=2)
@@ -607,14 +611,22 @@ def test_scripts_exit_2_in_a_real_process(work):
 
 
 @pytest.mark.parametrize(
-    ("timestep", "servo_hz"),
-    # 20x the design step diverges at 2.38 s; with 3x (or 6x at 10x the step) stiffer servos
-    # within the first second.
-    [("0.01", "5.0"), ("0.01", "15.0"), ("0.005", "30.0")],
+    ("timestep", "integrator", "servo_hz"),
+    # The default consistent damping still runs at 20x the design step with 3x stiffer
+    # servos; without it, explicit Euler at 10x diverges at 0.43 s, implicitfast at 20x with
+    # 3x stiffer servos at 0.91 s, and at 10x with 6x stiffer servos within the first second.
+    [
+        ("0.005", "Euler", "5.0"),
+        ("0.01", "implicitfast", "15.0"),
+        ("0.005", "implicitfast", "30.0"),
+    ],
 )
-def test_diverged_run_keeps_incomplete_logs(tmp_path, timestep, servo_hz):
+def test_diverged_run_keeps_incomplete_logs(tmp_path, timestep, integrator, servo_hz):
     params = tmp_path / "stiff.toml"
-    params.write_text(f"[sim]\ntimestep = {timestep}\n[servo]\nfrequency_hz = {servo_hz}\n")
+    params.write_text(
+        f'[sim]\ntimestep = {timestep}\nintegrator = "{integrator}"\nconsistent_damping = false\n'
+        f"[servo]\nfrequency_hz = {servo_hz}\n"
+    )
     out = tmp_path / "run"
     code, _, err = _call(
         RUN_TROT.main, ["--params", str(params), "--duration", "3", "--out", str(out), "--quiet"]
@@ -783,7 +795,10 @@ def test_failed_run_into_reused_folder_leaves_only_its_own_files(tmp_path):
     for name in LEFTOVERS:
         (out / name).write_bytes(b"an older run")
     params = tmp_path / "stiff.toml"
-    params.write_text("[sim]\ntimestep = 0.01\n[servo]\nfrequency_hz = 15.0\n")
+    params.write_text(
+        '[sim]\ntimestep = 0.01\nintegrator = "implicitfast"\nconsistent_damping = false\n'
+        "[servo]\nfrequency_hz = 15.0\n"
+    )
     argv = ["--params", str(params), "--duration", "2", "--out", str(out), "--quiet", "--overwrite"]
     code, _, _ = _call(RUN_TROT.main, argv)
     assert code == 1

@@ -10,6 +10,7 @@ import pytest
 
 from quadsim import analysis, sim
 from quadsim import gait as G
+from quadsim import model as qmodel
 from quadsim.errors import ConfigError, SimulationError
 from quadsim.params import JOINTS
 
@@ -87,7 +88,8 @@ def test_every_gait_runs_two_seconds_without_warning(scene, name):
 
 def test_divergence_names_the_time(scene):
     model = scene.__copy__()
-    model.opt.timestep = 0.02  # 40x the design step: the servos blow up
+    model.opt.timestep = 0.005  # 10x the design step with the servo damping explicit: blows up
+    model.dof_armature[:] = 0.0
     switch = sys.getswitchinterval()
     with pytest.raises(SimulationError, match=r"t = \d+\.\d+ s") as info:
         sim.run(model, G.load_gait("trot"), 3.0, chunk_seconds=0.1)
@@ -96,6 +98,15 @@ def test_divergence_names_the_time(scene):
     # switch interval given back.
     assert not [t for t in threading.enumerate() if t.name == "quadsim-rollout"]
     assert sys.getswitchinterval() == switch
+
+
+def test_a_timestep_changed_after_building_is_refused(scene):
+    model = scene.__copy__()
+    model.opt.timestep = 0.00025  # the armature still holds 0.5 ms x kv
+    with pytest.raises(ConfigError, match="set_consistent_damping"):
+        sim.run(model, G.load_gait("trot"), 1.0)
+    qmodel.set_consistent_damping(model)
+    assert sim.damping_scheme(model) == "consistent"
 
 
 def test_error_in_on_chunk_stops_the_stepping_thread(scene):
@@ -116,6 +127,7 @@ def test_fall_is_detected(scene):
     model = scene.__copy__()
     model.actuator_gainprm[:, 0] *= 0.01  # servos too weak to carry the trunk
     model.actuator_biasprm[:, 1:3] *= 0.01
+    qmodel.set_consistent_damping(model)
     with pytest.raises(SimulationError, match="fell"):
         sim.run(model, G.load_gait("trot"), 3.0)
 
@@ -148,20 +160,41 @@ def test_logged_torque_is_the_torque_that_moved_the_legs():
         assert np.any(raw > 0.05 * span)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known: at half the step the envelope moves by up to 16% (peak), 8.8% (p95), 4.8% "
-    "(RMS); it converges only below 0.125 ms (docs/performance.md)",
-)
-def test_timestep_envelope_within_2_percent_of_half_step(params):
+def _envelope_change(params, dt: float) -> dict[str, float]:
+    """Worst relative change over joints of peak, p95 and RMS from dt to dt / 2 (8 s trot)."""
     from quadsim import model as qmodel
 
     envs = []
-    for dt in (params.sim.timestep, params.sim.timestep / 2):
-        p = params.replace(sim=dataclasses.replace(params.sim, timestep=dt))
+    for step in (dt, dt / 2):
+        p = params.replace(sim=dataclasses.replace(params.sim, timestep=step))
         rec = sim.run(qmodel.compile_scene(p), G.load_gait("trot"), 8.0)
         envs.append(analysis.envelope(rec))
-    worst = max(
-        abs(envs[0][j][k] - envs[1][j][k]) / envs[1][j][k] for j in envs[0] for k in envs[0][j]
-    )
-    assert worst <= 0.02, worst
+    a, b = envs
+    return {k: max(abs(a[j][k] - b[j][k]) / b[j][k] for j in a) for k in next(iter(a.values()))}
+
+
+FINE_TIMESTEP = 6.25e-5
+"""The largest step whose envelope is within 2% of the one at half the step (issue #6):
+0.8 / 0.4 / 0.1% (peak / p95 / RMS); 0.125 ms vs 62.5 us moves by 2.1 / 1.0 / 0.7%
+(docs/performance.md). ``models/fine.toml`` runs at it."""
+
+
+def test_envelope_converges_at_the_fine_timestep(params):
+    worst = _envelope_change(params, FINE_TIMESTEP)
+    assert max(worst.values()) <= 0.02, worst
+
+
+def test_fine_params_file_holds_the_fine_timestep():
+    from quadsim.params import MODELS_DIR, load_params
+
+    assert load_params(MODELS_DIR / "fine.toml").sim.timestep == FINE_TIMESTEP
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="known: at the design step of 0.5 ms the envelope moves by up to 4.8% (peak), 2.5% "
+    "(p95), 1.4% (RMS) at half the step; it holds from 62.5 us down (docs/performance.md)",
+)
+def test_timestep_envelope_within_2_percent_of_half_step(params):
+    worst = _envelope_change(params, params.sim.timestep)
+    assert max(worst.values()) <= 0.02, worst
