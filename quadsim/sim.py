@@ -292,13 +292,31 @@ class _Stepper:
 
     def _work(self) -> None:
         model, data = self.model, self.data
+        nstate = self.state0.size
+        # Output buffers reused in a ring: the chunk being processed is LOOKAHEAD slots
+        # behind the newest, so it is never overwritten. Fresh arrays per chunk, allocated
+        # here and freed by the other thread, fragmented the heap (+60 MB peak on 60 s).
+        ring: list[tuple[np.ndarray, np.ndarray]] = []
+        k = 0
         while not self._stopped.is_set():
             ctrl = self._controls.get()
             if ctrl is None:
                 return
             try:
-                state, sensor = rollout.rollout(
-                    model, data, self.state0, ctrl[None], initial_warmstart=self.warm
+                n = ctrl.shape[0]
+                if len(ring) <= LOOKAHEAD:
+                    ring.append((np.empty((1, n, nstate)), np.empty((1, n, model.nsensordata))))
+                slot = ring[k % (LOOKAHEAD + 1)]
+                k += 1
+                state, sensor = slot[0][:, :n], slot[1][:, :n]
+                rollout.rollout(
+                    model,
+                    data,
+                    self.state0,
+                    ctrl[None],
+                    initial_warmstart=self.warm,
+                    state=state,
+                    sensordata=sensor,
                 )
                 warned = [
                     (mujoco.mjtWarning(i).name, w.number)
