@@ -24,6 +24,7 @@ from mujoco import rollout
 from quadsim import gait as gait_mod
 from quadsim import model as model_mod
 from quadsim import runner, sim
+from quadsim.cli import ArgumentParser, run_cli
 from quadsim.params import REPO_ROOT
 
 
@@ -42,7 +43,7 @@ def raw_stepping(model: mujoco.MjModel, ctrl: np.ndarray) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--duration", type=float, default=20.0)
@@ -51,12 +52,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--pairs", type=int, default=3, help="runs with and without logs (default 3)"
     )
-    args = parser.parse_args(argv)
-    if not 3.0 <= args.duration <= 600.0:
-        parser.error(f"--duration {args.duration:g}: valid range [3, 600] s")
-    if args.pairs < 1:
-        parser.error(f"--pairs {args.pairs}: valid range >= 1")
+    try:
+        args = parser.parse_args(argv)
+        if not 3.0 <= args.duration <= 600.0:
+            parser.error(f"--duration {args.duration:g}: valid range [3, 600] s")
+        if args.pairs < 1:
+            parser.error(f"--pairs {args.pairs}: valid range >= 1")
+    except SystemExit as exc:  # the usage error is printed; nothing ran
+        return int(exc.code or 0)
+    return run_cli(lambda: bench(args))
 
+
+def bench(args: argparse.Namespace) -> int:
+    """The benchmark itself (figures printed as they are measured)."""
     model = model_mod.load_scene()
     gait = gait_mod.load_gait("trot")
     dt = model.opt.timestep
@@ -71,26 +79,36 @@ def main(argv: list[str] | None = None) -> int:
     import rerun  # noqa: F401 - a once-per-process cost, not one of the run's stages
 
     print(f"import rerun-sdk: {time.perf_counter() - t:.3f} s (once per process, not counted)")
-    # Paired runs, alternating with and without the logs: the machine is shared, so the
-    # medians of three pairs are quoted, and the logging share is what the logs add.
-    raws, full, bare, walls = [], [], [], []
+    # Paired runs, alternating with and without the logs: the machine is shared, so medians
+    # are quoted, the logging share is what the logs add, and ratios are taken pair by pair.
+    # The half-length runs give the cost per simulated second, without the fixed costs.
+    half = args.duration / 2
+
+    def pipeline(duration: float, logs: bool) -> tuple[float, runner.RunResult]:
+        with tempfile.TemporaryDirectory() as tmp:
+            t = time.perf_counter()
+            result = runner.run(
+                gait,
+                duration,
+                Path(tmp) / "run",
+                progress=False,
+                write_mcap=logs,
+                write_rerun=logs,
+            )
+            wall = time.perf_counter() - t
+            result.paths = {k: p.stat().st_size for k, p in result.paths.items()}
+            return wall, result
+
+    raws, full, bare, walls, marginal = [], [], [], [], []
     for _ in range(args.pairs):
         raws.append(raw_stepping(model, ctrl))
-        for logs, times in ((True, full), (False, bare)):
-            with tempfile.TemporaryDirectory() as tmp:
-                t = time.perf_counter()
-                result = runner.run(
-                    gait,
-                    args.duration,
-                    Path(tmp) / "run",
-                    progress=False,
-                    write_mcap=logs,
-                    write_rerun=logs,
-                )
-                times.append(time.perf_counter() - t)
-                if logs:
-                    walls.append(result.wall_s)
-                    sizes = {k: p.stat().st_size for k, p in result.paths.items()}
+        wall, result = pipeline(args.duration, True)
+        full.append(wall)
+        walls.append(result.wall_s)
+        sizes = result.paths
+        bare.append(pipeline(args.duration, False)[0])
+        raw_half = raw_stepping(model, ctrl[: n // 2])
+        marginal.append((wall - pipeline(half, True)[0]) / (raws[-1] - raw_half))
     raw, total, nolog = (float(np.median(x)) for x in (raws, full, bare))
     ratio = float(np.median(np.divide(full, raws)))
     print(
@@ -122,6 +140,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(f"logging adds {added:.3f} s = {100 * added / total:.1f}% of the total")
     print(f"real-time factor: {args.duration / total:.1f}x")
+    print(
+        f"per simulated second ({half:g} s runs against {args.duration:g} s, fixed costs "
+        f"removed): pipeline / raw stepping {np.median(marginal):.2f} (median of "
+        f"{', '.join(f'{x:.2f}' for x in marginal)})"
+    )
     for kind, size in sizes.items():
         print(f"file {kind}: {size / 1e6:.2f} MB")
 

@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -143,3 +144,20 @@ def test_refuses_to_mix_runs(run_trot, tmp_path):
     )
     # The older run's MCAP is gone, not left beside the new files.
     assert sorted(p.name for p in Path(out).iterdir()) == ["summary.json", "trot.rrd"]
+
+
+def test_bench_prints_its_figures(load_script, capsys):
+    bench = load_script("bench")
+    argv = ["--duration", "3", "--pairs", "1", "--skip-memory", "--skip-sweep"]
+    assert bench.main(argv) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    ratio = re.fullmatch(r"pipeline/raw ratio: (\d+\.\d+) .*", lines[-1])
+    assert ratio, lines[-1]
+    # The pipeline steps the same 3 s and does more: it cannot beat raw stepping.
+    assert float(ratio.group(1)) > 1.0
+    assert any(line.startswith("logging adds") for line in lines)
+    assert any(line.startswith("file mcap:") for line in lines)
+    for bad, name in ((["--duration", "0.5"], "--duration"), (["--pairs", "0"], "--pairs")):
+        assert bench.main(bad) == 2
+        err = capsys.readouterr().err
+        assert name in err and "valid range" in err and len(err.strip().splitlines()) == 1
