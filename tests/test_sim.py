@@ -1,6 +1,5 @@
 from __future__ import annotations
 
-import dataclasses
 import sys
 import threading
 
@@ -8,7 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from quadsim import analysis, sim
+from quadsim import analysis, sim, timestep
 from quadsim import gait as G
 from quadsim import model as qmodel
 from quadsim.errors import ConfigError, SimulationError
@@ -160,34 +159,15 @@ def test_logged_torque_is_the_torque_that_moved_the_legs():
         assert np.any(raw > 0.05 * span)
 
 
-def _envelope_change(params, dt: float) -> dict[str, float]:
-    """Worst relative change over joints of peak, p95 and RMS from dt to dt / 2 (8 s trot)."""
-    from quadsim import model as qmodel
-
-    envs = []
-    for step in (dt, dt / 2):
-        p = params.replace(sim=dataclasses.replace(params.sim, timestep=step))
-        rec = sim.run(qmodel.compile_scene(p), G.load_gait("trot"), 8.0)
-        envs.append(analysis.envelope(rec))
-    a, b = envs
-    return {k: max(abs(a[j][k] - b[j][k]) / b[j][k] for j in a) for k in next(iter(a.values()))}
-
-
-FINE_TIMESTEP = 6.25e-5
-"""The largest step whose envelope is within 2% of the one at half the step (issue #6):
-0.8 / 0.4 / 0.1% (peak / p95 / RMS); 0.125 ms vs 62.5 us moves by 2.1 / 1.0 / 0.7%
-(docs/performance.md). ``models/fine.toml`` runs at it."""
-
-
 def test_envelope_converges_at_the_fine_timestep(params):
-    worst = _envelope_change(params, FINE_TIMESTEP)
+    worst = timestep.envelope_change(timestep.FINE_TIMESTEP, params)
     assert max(worst.values()) <= 0.02, worst
 
 
 def test_fine_params_file_holds_the_fine_timestep():
     from quadsim.params import MODELS_DIR, load_params
 
-    assert load_params(MODELS_DIR / "fine.toml").sim.timestep == FINE_TIMESTEP
+    assert load_params(MODELS_DIR / "fine.toml").sim.timestep == timestep.FINE_TIMESTEP
 
 
 @pytest.mark.xfail(
@@ -196,5 +176,5 @@ def test_fine_params_file_holds_the_fine_timestep():
     "(p95), 1.4% (RMS) at half the step; it holds from 62.5 us down (docs/performance.md)",
 )
 def test_timestep_envelope_within_2_percent_of_half_step(params):
-    worst = _envelope_change(params, params.sim.timestep)
+    worst = timestep.envelope_change(params.sim.timestep, params)
     assert max(worst.values()) <= 0.02, worst
