@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import resource
 import subprocess
 import sys
 import tempfile
@@ -40,6 +39,37 @@ def raw_stepping(model: mujoco.MjModel, ctrl: np.ndarray) -> float:
     t = time.perf_counter()
     rollout.rollout(model, data, state, ctrl[None], state=out_state, sensordata=out_sensor)
     return time.perf_counter() - t
+
+
+_PEAK_PROBE = """
+import runpy, sys
+sys.argv = [sys.argv[1], *sys.argv[2:]]
+try:
+    runpy.run_path(sys.argv[0], run_name="__main__")
+except SystemExit as exc:
+    if exc.code:
+        raise
+status = open("/proc/self/status").read()
+print(int(status.split("VmHWM:")[1].split()[0]) / 1024)
+"""
+"""Runs a script and prints its own peak RSS (VmHWM) [MB]. The kernel's maximum RSS of a child
+(getrusage) also counts the parent's pages the child holds between fork and exec: read that
+way at the end of this benchmark, a 60 s run peaked at 413 MB while on its own it peaks at
+about 310 MB."""
+
+
+def peak_memory() -> float:
+    """Peak resident memory of a 60 s default trot with its logs, in a process of its own [MB]."""
+    with tempfile.TemporaryDirectory() as tmp:
+        args = ["--duration", "60", "--out", str(Path(tmp) / "m"), "--quiet"]
+        proc = subprocess.run(
+            [sys.executable, "-c", _PEAK_PROBE, str(REPO_ROOT / "scripts" / "run_trot.py"), *args],
+            check=True,
+            capture_output=True,
+            text=True,
+            env={**os.environ, "RERUN_ANALYTICS": "off"},
+        )
+    return float(proc.stdout.strip().splitlines()[-1])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -149,27 +179,8 @@ def bench(args: argparse.Namespace) -> int:
         print(f"file {kind}: {size / 1e6:.2f} MB")
 
     if not args.skip_memory:
-        with tempfile.TemporaryDirectory() as tmp:
-            before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-            subprocess.run(
-                [
-                    sys.executable,
-                    str(REPO_ROOT / "scripts" / "run_trot.py"),
-                    "--duration",
-                    "60",
-                    "--out",
-                    str(Path(tmp) / "m"),
-                    "--quiet",
-                ],
-                check=True,
-                stdout=subprocess.DEVNULL,
-                env={**os.environ, "RERUN_ANALYTICS": "off"},
-            )
-            peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-        print(
-            f"peak resident memory, 60 s trot (run_trot.py subprocess): {peak / 1024:.0f} MB"
-            + ("" if peak > before else " (a larger earlier child set the maximum)")
-        )
+        peak = peak_memory()
+        print(f"peak resident memory, 60 s trot (run_trot.py in a new process): {peak:.0f} MB")
 
     if not args.skip_sweep:
         from quadsim.sweep import Axis, SweepSpec, run_sweep
