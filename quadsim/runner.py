@@ -44,8 +44,8 @@ OUR_FILES = (
 
 MAX_STEPS = 1_200_000
 """Longest run in integration steps (600 s at the design step of 0.5 ms): the record of the
-whole run is held in memory, about 1.1 kB per step with the .rrd (measured,
-docs/reliability.md), some 1.5 GB at this cap."""
+whole run is held in memory, about 1.0 kB per step with the .rrd (measured,
+docs/reliability.md), some 1.3 GB at this cap."""
 MIN_PHASE_STEPS = 10
 """A stance or a swing must last at least this many integration steps."""
 
