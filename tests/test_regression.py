@@ -126,7 +126,7 @@ def test_checks_fail_for_a_robot_lying_on_the_ground(scene, params, geoms):
     assert "feet carry the weight within 2%" in failed
 
 
-@pytest.mark.xfail(strict=True, reason=KNOWN + " (trot_paper: windows cover about 25% of a 5 s run)")
+@pytest.mark.xfail(strict=True, reason=KNOWN + " (trot_paper: windows cover 25% of a 5 s run)")
 def test_paper_gait_singular_windows_cover_at_most_5_percent(scene, geoms):
     # The default trot has no singular window at all, so the coverage check only bites here.
     g = G.load_gait("trot_paper")
