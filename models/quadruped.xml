@@ -188,6 +188,10 @@
     <frameangvel objtype="xbody" objname="trunk" name="trunk_angvel"/>
   </sensor>
 
+  <custom>
+    <numeric name="quadsim_rotor_inertia" size="12" data="0 0 0 0 0 0 0 0 0 0 0 0"/>
+  </custom>
+
   <keyframe>
     <key name="home"/>
   </keyframe>

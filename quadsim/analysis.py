@@ -126,6 +126,8 @@ def summary(rec: Record, mass: float) -> dict:
         "duration_s": rec.meta.get("duration_s", float(rec.time[-1] + rec.timestep)),
         "timestep_s": rec.timestep,
         "record_every": rec.meta.get("record_every", 1),
+        # The rotor inertia the run simulated: its torques include J qdd (docs/drives.md).
+        "rotor_inertia_kgm2": rec.meta.get("rotor_inertia_kgm2", dict.fromkeys(JOINTS, 0.0)),
         "samples": len(rec),
         "gait_start_s": rec.gait.start_time,
         "steady_window_s": [float(rec.time[w][0]), float(rec.time[w][-1])],

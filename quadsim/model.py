@@ -35,6 +35,8 @@ from quadsim.params import (
 )
 
 ROBOT_FILE = "quadruped.xml"
+ROTOR_NUMERIC = "quadsim_rotor_inertia"
+"""MJCF ``<numeric>`` holding each joint's rotor armature [kg m^2], in ``JOINTS`` order."""
 SCENE_FILE = "scene.xml"
 MESH_DIR = "meshes"
 
@@ -154,6 +156,9 @@ def servo_gains(
         + share * (l1 + l2) ** 2,
         "knee": _axis_inertia([(links["calf"], np.zeros(3))], ey) + share * l2**2,
     }
+    # A simulated rotor (servo.rotor_inertia) is part of the load the servo moves.
+    for role, rotor in zip(JOINT_ROLES, p.servo.rotor_inertia, strict=True):
+        inertia[role] += rotor
     omega = 2 * math.pi * p.servo.frequency_hz
     gains = {
         role: (i * omega**2, 2 * p.servo.damping_ratio * i * omega) for role, i in inertia.items()
@@ -221,11 +226,11 @@ def build(params: RobotParams | None = None, materials: MaterialTable | None = N
         d.joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
         kp, kv = gains[role]
         d.actuator.set_to_position(kp=kp, kv=kv)
-        if p.sim.consistent_damping:
-            # Numerical, not a rotor: with Euler the servo damping -kv v is explicit, and an
-            # armature dt kv turns it into -kv v_next for the whole step, contacts included
-            # (params.SimOptions.consistent_damping).
-            d.joint.armature = p.sim.timestep * kv
+        rotor = p.servo.rotor_inertia[i]
+        # The numerical part is not a rotor: with Euler the servo damping -kv v is explicit,
+        # and an armature dt kv turns it into -kv v_next for the whole step, contacts
+        # included (params.SimOptions.consistent_damping).
+        d.joint.armature = rotor + (p.sim.timestep * kv if p.sim.consistent_damping else 0.0)
         # ctrl = setpoint + (kv/kp) * velocity feed-forward (quadsim.sim), so the control range
         # is the joint range widened by what the feed-forward can add at the speed limit.
         lo, hi = getattr(p.ranges, role)
@@ -252,6 +257,12 @@ def build(params: RobotParams | None = None, materials: MaterialTable | None = N
     foot_cls.site.size = [p.leg.foot_radius * 1.1, 0, 0]
     foot_cls.site.group = 4
 
+    # The physical share of each joint's armature, so that a simulation can tell it from the
+    # damping scheme's numerical dt kv (quadsim.sim.damping_scheme).
+    spec.add_numeric(
+        name=ROTOR_NUMERIC,
+        data=[p.servo.rotor_inertia[JOINT_ROLES.index(j.split("_")[1])] for j in JOINTS],
+    )
     spec.add_material(name="aluminium", rgba=[0.72, 0.74, 0.78, 1.0])
     spec.add_material(name="dark", rgba=[0.2, 0.2, 0.22, 1.0])
     stl = {f"{name}.stl": geometry.stl_bytes(m) for name, m in meshes.items()}
@@ -427,10 +438,23 @@ def set_consistent_damping(model: mujoco.MjModel) -> mujoco.MjModel:
     if model.opt.integrator != mujoco.mjtIntegrator.mjINT_EULER:
         name = mujoco.mjtIntegrator(model.opt.integrator).name
         raise ConfigError(f"integrator {name}: consistent servo damping needs mjINT_EULER")
-    for joint in JOINTS:
+    rotor = rotor_inertia(model)
+    for k, joint in enumerate(JOINTS):
         kv = -model.actuator_biasprm[model.actuator(joint).id, 2]
-        model.dof_armature[model.joint(joint).dofadr[0]] = model.opt.timestep * kv
+        model.dof_armature[model.joint(joint).dofadr[0]] = rotor[k] + model.opt.timestep * kv
     return model
+
+
+def rotor_inertia(model: mujoco.MjModel) -> np.ndarray:
+    """The physical (rotor) share of each joint's armature, ``JOINTS`` order [kg m^2].
+
+    Read from the model's ``quadsim_rotor_inertia`` numeric; zeros for a model without it.
+    """
+    try:
+        data = model.numeric(ROTOR_NUMERIC).data
+    except KeyError:
+        return np.zeros(len(JOINTS))
+    return np.array(data, dtype=float)
 
 
 def robot_xml(proto: Prototype) -> str:

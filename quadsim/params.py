@@ -150,6 +150,13 @@ class Servo:
     envelope, so that the simulation reveals the torques instead of clipping them."""
     max_speed: float = field(default=30.0, metadata=spec(0.0, 1000.0, lo_open=True))
     """Drive speed limit [rad/s]; the servos' velocity feed-forward is clipped to it."""
+    rotor_inertia: tuple[float, ...] = field(
+        default=(0.0, 0.0, 0.0), metadata=spec(0.0, 10.0, length=3)
+    )
+    """Reflected rotor inertia of the drives (abduction, hip, knee), J_rotor x ratio^2, as
+    MuJoCo joint armature [kg m^2]; 0: no rotor in the run, and the drive sizing adds each
+    candidate's (docs/drives.md). With a rotor the logged torque is the drive's, rotor
+    acceleration included."""
 
 
 @dataclass(frozen=True)

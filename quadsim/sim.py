@@ -29,6 +29,7 @@ from mujoco import rollout
 from quadsim.errors import ConfigError, SimulationError
 from quadsim.gait import Gait, check_reach, setpoints
 from quadsim.kinematics import LegGeometry
+from quadsim.model import rotor_inertia
 from quadsim.params import JOINTS, LEGS
 
 CONTACT_THRESHOLD = 1.0
@@ -185,11 +186,12 @@ def damping_scheme(model: mujoco.MjModel) -> str:
     layout = _Layout.of(model)
     kv = -model.actuator_biasprm[layout.actuator, 2]
     armature = model.dof_armature[layout.joint_dof]
-    if model.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER and np.any(armature > 0):
+    numerical = armature - rotor_inertia(model)
+    if model.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER and np.any(numerical > 1e-12):
         dt = float(model.opt.timestep)
-        # The MJCF keeps 6 significant digits of both numbers.
-        if not np.allclose(armature, dt * kv, rtol=1e-5, atol=0.0):
-            built = float(np.median(armature / kv))
+        # The MJCF keeps 6 significant digits of each number.
+        if not np.allclose(numerical, dt * kv, rtol=1e-5, atol=1e-5 * float(armature.max())):
+            built = float(np.median(numerical / kv))
             raise ConfigError(
                 f"model.opt.timestep = {dt:g} s but the joints' armature (consistent servo "
                 f"damping) was set for {built:g} s (or the servo gains were changed): build "
@@ -527,6 +529,7 @@ def run(
         "model": model.names[: model.names.index(b"\0")].decode() if model.names else "",
         "record_every": record_every,
         "max_speed_radps": max_speed,
+        "rotor_inertia_kgm2": dict(zip(JOINTS, rotor_inertia(model).tolist(), strict=True)),
     }
     return Record(**out, timestep=dt, gait=gait, meta=meta)
 

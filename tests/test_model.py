@@ -140,3 +140,18 @@ def test_servo_gains_follow_frequency(prototype):
         act = m.actuator(f"FL_{role}")
         assert act.gainprm[0] == pytest.approx(kp)
         assert act.forcerange[1] == p.servo.torque_limit[i]
+
+
+def test_rotor_inertia_becomes_armature_and_servo_load(params):
+    rotor = (0.02, 0.2, 0.05)
+    p = params.replace(servo=dataclasses.replace(params.servo, rotor_inertia=rotor))
+    bare, loaded = qmodel.build(params), qmodel.build(p)
+    model = qmodel.compile_scene(p)
+    np.testing.assert_allclose(qmodel.rotor_inertia(model), np.tile(rotor, 4))
+    for k, role in enumerate(JOINT_ROLES):
+        kv = loaded.servo_gains[role][1]
+        dof = model.joint(f"FR_{role}").dofadr[0]
+        assert model.dof_armature[dof] == pytest.approx(rotor[k] + p.sim.timestep * kv)
+        # The servo moves the rotor too: its gains are set on the load inertia plus J.
+        assert loaded.servo_inertia[role] == pytest.approx(bare.servo_inertia[role] + rotor[k])
+    assert np.all(qmodel.rotor_inertia(qmodel.load_scene()) == 0.0)

@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import dataclasses
 import sys
 import threading
 
@@ -178,3 +179,29 @@ def test_fine_params_file_holds_the_fine_timestep():
 def test_timestep_envelope_within_2_percent_of_half_step(params):
     worst = timestep.envelope_change(params.sim.timestep, params)
     assert max(worst.values()) <= 0.02, worst
+
+
+def test_with_a_rotor_the_logged_torque_also_accelerates_it(params, tmp_path):
+    """A simulated rotor (servo.rotor_inertia, joint armature on top of the numerical dt kv):
+    the logged torque is the drive's, eq. 9 of the rigid leg plus J qdd."""
+    from quadsim.dynamics import LegDynamics, fixed_trunk_model
+
+    rotor = (0.02, 0.2, 0.05)
+    p = params.replace(servo=dataclasses.replace(params.servo, rotor_inertia=rotor))
+    qmodel.write_model(tmp_path, p)
+    model = fixed_trunk_model(tmp_path / "scene.xml")
+    assert sim.damping_scheme(model) == "consistent"
+    rec = sim.run(model, G.load_gait("trot"), 2.5, check_fall=False)
+    assert rec.meta["rotor_inertia_kgm2"]["FR_hip"] == pytest.approx(0.2)
+    qdd = (rec.qd[1:] - rec.qd[:-1]) / rec.timestep
+    for i, leg in enumerate(("FL", "FR", "RL", "RR")):
+        cols = slice(3 * i, 3 * i + 3)
+        rigid = LegDynamics.from_model(model, leg).inverse_dynamics(
+            rec.q[:-1, cols], rec.qd[:-1, cols], qdd[:, cols]
+        )
+        logged = rec.torque[:-1, cols]
+        span = np.ptp(logged, axis=0)
+        with_rotor = rigid + np.array(rotor) * qdd[:, cols]
+        assert np.all(np.sqrt(np.mean((with_rotor - logged) ** 2, axis=0)) <= 0.01 * span)
+        # The rotor's share is not small: without it eq. 9 misses by more than 5%.
+        assert np.any(np.sqrt(np.mean((rigid - logged) ** 2, axis=0)) > 0.05 * span)
