@@ -49,19 +49,19 @@ def main(argv: list[str] | None = None) -> int:
                 f"mean speed {r.mean_speed:.3f} m/s",
                 flush=True,
             )
-        print("worst change over joints (peak / p95 / RMS):")
-        for a, b in zip(runs, runs[1:], strict=False):
+
+        def row(a: timestep.EnvelopeRun, b: timestep.EnvelopeRun, note: str = "") -> None:
             c = timestep.change(a, b)
             print(
-                f"  {a.timestep * 1e6:9.3f} vs {b.timestep * 1e6:9.3f} us: "
+                f"  {a.timestep * 1e6:9.3f} vs {b.timestep * 1e6:9.3f} us{note}: "
                 f"{100 * c['peak_Nm']:5.1f} / {100 * c['p95_Nm']:4.1f} / {100 * c['rms_Nm']:4.1f} %"
             )
+
+        print("worst change over joints (peak / p95 / RMS):")
+        for a, b in zip(runs, runs[1:], strict=False):
+            row(a, b)
         for a in runs[:-1]:
-            c = timestep.change(a, runs[-1])
-            print(
-                f"  {a.timestep * 1e6:9.3f} vs {runs[-1].timestep * 1e6:9.3f} us (finest): "
-                f"{100 * c['peak_Nm']:5.1f} / {100 * c['p95_Nm']:4.1f} / {100 * c['rms_Nm']:4.1f} %"
-            )
+            row(a, runs[-1], " (finest)")
         return 0
 
     return run_main(parser, argv, job)
