@@ -295,9 +295,10 @@ class _Stepper:
     def _work(self) -> None:
         model, data = self.model, self.data
         nstate = self.state0.size
-        # Output buffers reused in a ring: the chunk being processed is LOOKAHEAD slots
-        # behind the newest, so it is never overwritten. Fresh arrays per chunk, allocated
-        # here and freed by the other thread, fragmented the heap (+60 MB peak on 60 s).
+        # Output buffers reused in a ring of LOOKAHEAD + 1, instead of fresh arrays per chunk
+        # allocated here and freed by the other thread: the chunk being processed is at most
+        # LOOKAHEAD chunks behind the one being stepped, so its slot is not written until
+        # its processing is done and the next controls are fed.
         ring: list[tuple[np.ndarray, np.ndarray]] = []
         k = 0
         while not self._stopped.is_set():
@@ -333,7 +334,10 @@ class _Stepper:
                 return
 
     def result(self) -> tuple[np.ndarray, np.ndarray, list[tuple[str, int]]]:
-        """State (nstep, nstate), sensors (nstep, nsensordata) and warnings of the next chunk."""
+        """State (nstep, nstate), sensors (nstep, nsensordata) and warnings of the next chunk.
+
+        The arrays are views into the ring: valid until the next chunk's controls are fed.
+        """
         got = self._results.get()
         if isinstance(got, BaseException):
             raise got
