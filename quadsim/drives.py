@@ -27,6 +27,13 @@ reducer". This module closes that loop:
    whose datasheet prints no inertia is evaluated without the term (a lower bound) and flagged;
    a sweep JSON has no time series, so there the term cannot be included at all.
 
+   A run that simulated a rotor (``servo.rotor_inertia``, summary key ``rotor_inertia_kgm2``)
+   logged tau(t) with J_run qdd(t) already in it, so a candidate adds only the part the run did
+   not simulate: tau_total(t) = tau(t) + (J_refl - J_run) qdd(t), negative for a drive lighter
+   than the simulated rotor. The correction is first-order (the motion stays the run's); where
+   J_refl and J_run differ by more than :data:`ROTOR_MISMATCH` of the larger the report says so,
+   because the rotor also changes the impacts.
+
    The envelope is the usual first approximation: torque falls linearly from the peak torque at
    zero speed to zero at the maximum (no-load) speed, capped by the reducer's peak torque and
    cut at the reducer's maximum input speed. A drive is a motor with a built-in reducer
@@ -50,7 +57,7 @@ from typing import Any
 
 import numpy as np
 
-from quadsim.config import check_number, from_mapping, read_toml, spec
+from quadsim.config import check_number, describe_range, from_mapping, read_toml, spec
 from quadsim.errors import ConfigError, QuadsimError
 from quadsim.params import JOINT_ROLES, JOINTS, LEGS, MODELS_DIR
 
@@ -79,6 +86,14 @@ INERTIA_MODEL = (
     "tau_total(t) = tau(t) + J_refl qdd(t) sample by sample, J_refl = (J_rotor + "
     "J_reducer_input) x ratio^2, qdd = central difference of the logged joint velocity"
 )
+
+ROTOR_MISMATCH = 0.2
+"""Relative difference abs(J_refl - J_run) / max(J_refl, J_run) [-] above which the report notes
+that a candidate's inertia is far from the rotor the run simulated: the first-order correction
+(J_refl - J_run) qdd keeps the run's motion, but a different rotor changes the impacts."""
+
+SIMULATED_INERTIA_SPEC = spec(0.0, 10.0)
+"""Valid range of a run's simulated rotor inertia [kg m^2], that of ``servo.rotor_inertia``."""
 
 _POS = spec(0.0, 1e4, lo_open=True)
 _INERTIA = spec(0.0, 1.0, lo_open=True)  # [kg m^2]: a robot-joint rotor is ~1e-5 to 1e-3
@@ -368,7 +383,8 @@ class JointSeries:
     speed: np.ndarray
     """Joint velocity qdot [rad/s], shape (N,)."""
     torque: np.ndarray
-    """Simulated (rigid-body) joint torque tau [N m], shape (N,)."""
+    """Simulated joint torque tau [N m], shape (N,): rigid-body, or with the run's rotor
+    J_run qdd in it when the run simulated one (``Requirement.simulated_inertia_kgm2``)."""
     accel: np.ndarray
     """Joint acceleration qdd [rad/s^2], shape (N,): :func:`joint_acceleration` of the whole
     log, then cut to the window (so the window's first and last samples are central too)."""
@@ -378,8 +394,10 @@ class JointSeries:
 class Requirement:
     """What one joint (or one role over all legs) asks of its drive, measured, no factors.
 
-    With ``reflected_inertia_kgm2`` = 0 the torques are the simulated rigid-body ones; a
-    requirement made by :func:`with_inertia` holds tau + J qdd for one drive's J instead.
+    As read from a run, the torques are the simulated ones, which include the rotor the run
+    simulated (``reflected_inertia_kgm2`` = ``simulated_inertia_kgm2`` = J_run, 0 for a
+    rigid-body run); a requirement made by :func:`with_inertia` holds tau + (J - J_run) qdd for
+    one drive's J instead, i.e. the torques with that drive's inertia in place of J_run.
     """
 
     name: str
@@ -401,13 +419,27 @@ class Requirement:
     worst_case_from: tuple[tuple[str, str], ...] = ()
     """For a sweep or a role: (quantity, variant or joint) that set each worst case."""
     reflected_inertia_kgm2: float = 0.0
-    """The drive inertia J at the joint the torques include [kg m^2]; 0: rigid-body torques."""
+    """The drive inertia J at the joint the torques include [kg m^2]; 0: rigid-body torques.
+    For a role, the largest of its members' (they share one unless a run's file says
+    otherwise)."""
+    simulated_inertia_kgm2: float = 0.0
+    """The rotor inertia J_run the run simulated at this joint [kg m^2] (summary.json
+    ``rotor_inertia_kgm2``): the logged torques in ``series`` include J_run qdd, so
+    :func:`with_inertia` adds only (J - J_run) qdd. 0: a rigid-body run, a run from before the
+    key existed, or a sweep. For a role, the largest of its members'."""
     peak_sample: PeakSample | None = None
     """Where the peak torque came from, when it was computed from a time series."""
     series: JointSeries | None = field(default=None, compare=False, repr=False)
     """The joint's time series (run with an MCAP); None for a sweep or a role."""
     members: tuple[Requirement, ...] = field(default=(), compare=False, repr=False)
     """For a role: the joints' requirements it is the worst case of."""
+
+    def __post_init__(self) -> None:
+        j = self.simulated_inertia_kgm2
+        if not (math.isfinite(j) and j >= 0.0):
+            raise ConfigError(
+                f"{self.name}: simulated_inertia_kgm2 = {j!r}; valid range [0, inf) kg m^2"
+            )
 
     @property
     def has_series(self) -> bool:
@@ -426,9 +458,11 @@ class PeakSample:
     time_s: float
     """Sample time [s]."""
     rigid_nm: float
-    """Simulated (rigid-body) torque tau at that sample [N m], signed."""
+    """Rigid-body torque at that sample [N m], signed: the simulated tau, less J_run qdd when
+    the run simulated a rotor."""
     inertia_nm: float
-    """Reflected-inertia torque J qdd at that sample [N m], signed."""
+    """Reflected-inertia torque J qdd at that sample [N m], signed, with the J the requirement
+    is for (so ``rigid_nm + inertia_nm`` is the total)."""
     accel_radps2: float
     """Joint acceleration qdd at that sample [rad/s^2]."""
 
@@ -553,12 +587,23 @@ def joint_acceleration(time: np.ndarray, velocity: np.ndarray) -> np.ndarray:
     return a
 
 
-def _loaded_figures(name: str, series: JointSeries, inertia: float, samples: int) -> Requirement:
-    """The requirement of one joint's series with ``inertia`` J: tau + J qdd, signed."""
-    jq = inertia * series.accel
-    total = series.torque + jq
+def _loaded_figures(
+    name: str, series: JointSeries, inertia: float, samples: int, simulated: float = 0.0
+) -> Requirement:
+    """The requirement of one joint's series with ``inertia`` J: tau + (J - J_run) qdd, signed.
+
+    Args:
+      name: Joint name.
+      series: The joint's logged series; its torque includes J_run qdd.
+      inertia: The drive's reflected inertia J [kg m^2].
+      samples: Samples in the window.
+      simulated: The rotor inertia J_run the run simulated [kg m^2].
+    """
+    # Only the share the run did not simulate is added: J_run qdd is in the logged torque.
+    total = series.torque + (inertia - simulated) * series.accel
     mag = np.abs(total)
     k = int(np.argmax(mag))
+    qdd = float(series.accel[k])
     return Requirement(
         name=name,
         peak_torque_nm=float(mag[k]),
@@ -568,11 +613,12 @@ def _loaded_figures(name: str, series: JointSeries, inertia: float, samples: int
         operating_points=pareto_front(series.speed, total),
         samples=samples,
         reflected_inertia_kgm2=inertia,
+        simulated_inertia_kgm2=simulated,
         peak_sample=PeakSample(
             joint=name,
             time_s=float(series.time[k]),
-            rigid_nm=float(series.torque[k]),
-            inertia_nm=float(jq[k]),
+            rigid_nm=float(series.torque[k]) - simulated * qdd,
+            inertia_nm=inertia * qdd,
             accel_radps2=float(series.accel[k]),
         ),
         series=series,
@@ -585,8 +631,9 @@ def requirement_from_series(
     velocity: np.ndarray,
     torque: np.ndarray,
     window: tuple[float, float] | None = None,
+    simulated_inertia: float = 0.0,
 ) -> Requirement:
-    """The rigid-body requirement of one joint from its time series, with the series attached.
+    """The requirement of one joint as simulated, from its time series, with the series attached.
 
     The acceleration is taken over the whole series (:func:`joint_acceleration`), then every
     figure is computed over ``window`` [s] (default: all samples). :func:`with_inertia` turns
@@ -596,11 +643,14 @@ def requirement_from_series(
       name: Joint name.
       time: Sample times [s], shape (N,), strictly increasing.
       velocity: Joint velocity [rad/s], shape (N,).
-      torque: Joint torque [N m], shape (N,).
+      torque: Joint torque [N m], shape (N,), as logged (with J_run qdd in it, if any).
       window: (t0, t1) [s]; samples within half a step of it count.
+      simulated_inertia: The rotor inertia J_run the run simulated at this joint [kg m^2];
+        0 for a rigid-body run.
 
     Raises:
-      ConfigError: Fewer than 2 samples, non-increasing times, or no sample in the window.
+      ConfigError: Fewer than 2 samples, non-increasing times, no sample in the window, or
+        ``simulated_inertia`` not finite or negative.
     """
     t = np.asarray(time, dtype=float)
     v = np.asarray(velocity, dtype=float)
@@ -613,7 +663,11 @@ def requirement_from_series(
     accel = joint_acceleration(t, v)
     keep = _window_mask(t, window, name)
     series = JointSeries(t[keep], v[keep], tau[keep], accel[keep])
-    return _loaded_figures(name, series, 0.0, int(keep.sum()))
+    if not (math.isfinite(simulated_inertia) and simulated_inertia >= 0.0):
+        raise ConfigError(
+            f"{name}: simulated_inertia = {simulated_inertia!r}; valid range [0, inf) kg m^2"
+        )
+    return _loaded_figures(name, series, simulated_inertia, int(keep.sum()), simulated_inertia)
 
 
 def _window_mask(t: np.ndarray, window: tuple[float, float] | None, where: str) -> np.ndarray:
@@ -633,21 +687,30 @@ def _window_mask(t: np.ndarray, window: tuple[float, float] | None, where: str) 
 def with_inertia(req: Requirement, inertia: float) -> Requirement:
     """``req`` for a drive whose rotating parts reflect ``inertia`` J [kg m^2] to the joint.
 
-    Sample by sample tau_total(t) = tau(t) + J qdd(t), with its sign (an acceleration against
-    the load torque lowers the total), then peak, RMS, peak power and the operating points of
-    tau_total. For a role, each leg is loaded and the worst leg taken per quantity. Without a
-    time series (a sweep, or a run without its MCAP) the term cannot be computed and ``req``
-    is returned unchanged, as it is for J = 0.
+    Sample by sample tau_total(t) = tau(t) + (J - J_run) qdd(t), with its sign (an acceleration
+    against the load torque lowers the total), then peak, RMS, peak power and the operating
+    points of tau_total. J_run is ``req.simulated_inertia_kgm2``, the rotor the run simulated
+    (its J_run qdd is in the logged tau already): 0 for a rigid-body run, where the term is the
+    whole J qdd. J < J_run is valid, it takes off the share of the simulated rotor the drive
+    does not have. For a role, each leg is loaded with its own J_run and the worst leg taken per
+    quantity. Without a time series (a sweep, or a run without its MCAP) the term cannot be
+    computed and ``req`` is returned unchanged, as it is for J = 0 on a rigid-body run.
+
+    Raises:
+      ConfigError: ``inertia`` not finite or negative.
     """
     if inertia < 0.0 or not math.isfinite(inertia):
-        raise ConfigError(f"reflected inertia = {inertia!r}; must be finite and >= 0 kg m^2")
-    if inertia == 0.0 or not req.has_series:
+        raise ConfigError(
+            f"reflected_inertia_kgm2 = {inertia!r}; valid range [0, inf) kg m^2 (finite)"
+        )
+    # A role's simulated inertia is its members' largest, so 0 means no member had a rotor.
+    if not req.has_series or (inertia == 0.0 and req.simulated_inertia_kgm2 == 0.0):
         return req
     if req.members:
         return _combine(req.name, [with_inertia(m, inertia) for m in req.members])
     assert req.series is not None
     return replace(
-        _loaded_figures(req.name, req.series, inertia, req.samples),
+        _loaded_figures(req.name, req.series, inertia, req.samples, req.simulated_inertia_kgm2),
         worst_case_from=req.worst_case_from,
     )
 
@@ -659,9 +722,14 @@ def requirements_from_run(run_dir: str | Path) -> RequirementSet:
     the reflected-inertia term needs (velocity, torque, and the acceleration differentiated from
     the whole log) come from the run's MCAP over the summary's steady window when the MCAP is
     there (else the envelope check and the inertia term are skipped and the report says so).
+    The rotor the run simulated per joint, summary key ``rotor_inertia_kgm2`` (zeros when the
+    key is absent, as in summaries written before it existed), becomes each requirement's
+    ``simulated_inertia_kgm2``.
 
     Raises:
-      ConfigError: No such directory, no or malformed summary.json, unreadable MCAP.
+      ConfigError: No such directory, no or malformed summary.json (a ``rotor_inertia_kgm2``
+        that is not the 12 joints' finite inertias in [0, 10] kg m^2 included), unreadable
+        MCAP.
     """
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
@@ -671,6 +739,7 @@ def requirements_from_run(run_dir: str | Path) -> RequirementSet:
     if not isinstance(summary, Mapping):
         raise ConfigError(f"{summary_path}: not a run summary (expected a JSON object)")
     figs = _joint_figures(summary.get("joints"), str(summary_path))
+    rotor = simulated_inertia(summary, str(summary_path))
     from_series: dict[str, Requirement] = {}
     samples = 0
     mcap = _find_mcap(run_dir)
@@ -687,25 +756,69 @@ def requirements_from_run(run_dir: str | Path) -> RequirementSet:
         win = (float(window[0]), float(window[1]))
         _window_mask(time, win, str(mcap))  # names the file when the window misses the log
         for k, j in enumerate(JOINTS):
-            from_series[j] = requirement_from_series(j, time, speed[:, k], torque[:, k], window=win)
+            from_series[j] = requirement_from_series(
+                j, time, speed[:, k], torque[:, k], window=win, simulated_inertia=rotor[j]
+            )
         samples = from_series[JOINTS[0]].samples
         source += f" + {mcap.name}, {samples} samples in {window[0]:.2f}-{window[1]:.2f} s"
     source += ")"
     reqs = []
     for j in JOINTS:
-        # The summary's figures are the rigid-body requirement; the series (which reproduces
-        # them to round-off) gives the operating points and the inertia term.
+        # The summary's figures are the requirement as simulated (rigid-body, or with the run's
+        # rotor); the series (which reproduces them to round-off) gives the operating points
+        # and the inertia term.
         r = from_series.get(j)
         reqs.append(
             Requirement(
                 name=j,
                 operating_points=r.operating_points if r else (),
                 samples=r.samples if r else 0,
+                reflected_inertia_kgm2=rotor[j],
+                simulated_inertia_kgm2=rotor[j],
                 series=r.series if r else None,
                 **figs[j],
             )
         )
     return RequirementSet(tuple(reqs), source, "run")
+
+
+def simulated_inertia(summary: Mapping[str, Any], where: str) -> dict[str, float]:
+    """The rotor inertia a run simulated per joint, from its summary [kg m^2].
+
+    Args:
+      summary: The parsed summary.json.
+      where: The file, for the error messages.
+
+    Returns:
+      {joint: J_run} for the 12 joints; zeros when the summary has no ``rotor_inertia_kgm2``
+      (a rigid-body run from before the key existed).
+
+    Raises:
+      ConfigError: The key is not a mapping of the 12 joints, or a value is not a finite
+        number in [0, 10] kg m^2 (the range of ``servo.rotor_inertia``).
+    """
+    key = "rotor_inertia_kgm2"
+    raw = summary.get(key)
+    if raw is None:
+        return dict.fromkeys(JOINTS, 0.0)
+    if not isinstance(raw, Mapping):
+        raise ConfigError(
+            f"{where}: {key} must be a mapping of the 12 joints to kg m^2, got {type(raw).__name__}"
+        )
+    missing = [j for j in JOINTS if j not in raw]
+    if missing:
+        raise ConfigError(f"{where}: {key}.{missing[0]} missing; valid joints: {', '.join(JOINTS)}")
+    out = {}
+    for j in JOINTS:
+        value = raw[j]
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(
+                f"{where}: {key}.{j} = {value!r}; must be a number, valid range "
+                f"{describe_range(SIMULATED_INERTIA_SPEC)} kg m^2"
+            )
+        check_number(float(value), f"{where}: {key}.{j}", SIMULATED_INERTIA_SPEC)
+        out[j] = float(value)
+    return out
 
 
 def _find_mcap(run_dir: Path) -> Path | None:
@@ -755,7 +868,9 @@ def requirements_from_sweep(path: str | Path) -> RequirementSet:
     format (``scripts/sweep.py`` writes such a ``results.json``). A variant is named by its
     ``name``, ``label`` or ``id`` key, else by its index, followed by its parameter ``values``.
     Failed variants are returned for the report; their loads are unknown, so the sizing holds
-    only for the variants that ran.
+    only for the variants that ran. Sweep rows do not say which rotor a variant simulated
+    (``quadsim.sweep.run_variant`` writes no ``rotor_inertia_kgm2``), so J_run is taken as 0;
+    without a time series no inertia term is added either way.
 
     Raises:
       ConfigError: Malformed file, a malformed ok variant, or no ok variant at all.
@@ -843,7 +958,12 @@ def role_requirements(reqs: Sequence[Requirement]) -> dict[str, Requirement]:
 
 
 def _combine(name: str, members: Sequence[Requirement]) -> Requirement:
-    """The worst of ``members`` quantity by quantity, operating points merged."""
+    """The worst of ``members`` quantity by quantity, operating points merged.
+
+    The inertias are not worst cases but labels: the role keeps the members' largest (they
+    share one, the role's ``servo.rotor_inertia`` or the candidate's J_refl), and
+    :func:`with_inertia` loads each member with its own J_run.
+    """
     values: dict[str, float] = {}
     worst: list[tuple[str, str]] = []
     for attr in _SUMMARY_FIELDS.values():
@@ -859,7 +979,8 @@ def _combine(name: str, members: Sequence[Requirement]) -> Requirement:
         operating_points=front,
         samples=sum(r.samples for r in members),
         worst_case_from=tuple(worst),
-        reflected_inertia_kgm2=members[0].reflected_inertia_kgm2,
+        reflected_inertia_kgm2=max(r.reflected_inertia_kgm2 for r in members),
+        simulated_inertia_kgm2=max(r.simulated_inertia_kgm2 for r in members),
         peak_sample=peak,
         members=tuple(members),
         **values,
@@ -909,8 +1030,9 @@ def _margin(available: float, required: float) -> float:
 def evaluate(drive: Drive, req: Requirement, sf: float, sf_speed: float) -> Margins:
     """Margins of ``drive`` against ``req`` with factor ``sf`` on torque, ``sf_speed`` on speed.
 
-    ``req`` is the rigid-body requirement; the drive's reflected inertia is added to it first
-    (:func:`with_inertia`), so every criterion sees tau + J qdd when a time series is there.
+    ``req`` is the requirement as simulated; the drive's reflected inertia is put in first
+    (:func:`with_inertia`), so every criterion sees tau + (J - J_run) qdd when a time series is
+    there (tau + J qdd for a rigid-body run).
     """
     return _margins(drive, with_inertia(req, drive.reflected_inertia_kgm2), sf, sf_speed)
 
@@ -951,7 +1073,7 @@ class Selection:
     joints: tuple[str, ...]
     """The joints this selection serves (one for a joint, four for a role)."""
     requirement: Requirement
-    """What was measured: the rigid-body (simulated) requirement."""
+    """What was measured: the requirement as simulated (rigid-body, or with the run's rotor)."""
     covered: bool
     """True when some drive meets every criterion."""
     drive: Drive | None
@@ -969,7 +1091,8 @@ class Selection:
     """(criterion, candidates meeting it) to show which criterion rules the catalogue out."""
     loaded: Requirement | None = None
     """The requirement ``drive`` was checked against: ``requirement`` with the drive's reflected
-    inertia added (tau + J qdd); equal to ``requirement`` without a time series."""
+    inertia in place of the run's rotor (tau + (J - J_run) qdd); equal to ``requirement``
+    without a time series."""
     inertia_unknown: tuple[str, ...] = ()
     """Labels of the candidates evaluated without (part of) their inertia, which the catalogue
     does not have: their margins are upper bounds."""
@@ -1066,6 +1189,31 @@ def select(
     )
 
 
+def rotor_mismatch(req: Requirement, inertia: float) -> tuple[tuple[str, float], ...]:
+    """The joints of ``req`` whose simulated rotor is far from a drive's inertia.
+
+    Args:
+      req: A joint's or a role's requirement as simulated.
+      inertia: The drive's reflected inertia J_refl [kg m^2].
+
+    Returns:
+      ((joint, J_run [kg m^2]), ...) where abs(J_refl - J_run) > :data:`ROTOR_MISMATCH` x
+      max(J_refl, J_run): there the correction (J_refl - J_run) qdd is first-order only, since
+      a different rotor changes the impacts the run simulated. Empty when they agree.
+    """
+    out = []
+    for m in req.members or (req,):
+        j_run = m.simulated_inertia_kgm2
+        if abs(inertia - j_run) > ROTOR_MISMATCH * max(inertia, j_run):
+            out.append((m.name, j_run))
+    return tuple(out)
+
+
+def _simulates_rotor(reqs: RequirementSet) -> bool:
+    """True when the run simulated a rotor at some joint (its torques include J_run qdd)."""
+    return any(r.simulated_inertia_kgm2 > 0.0 for r in reqs.requirements)
+
+
 def _incl(req: Requirement) -> str:
     """`` incl. inertia`` note for a figure that contains the J qdd term."""
     j = req.reflected_inertia_kgm2
@@ -1159,7 +1307,9 @@ def _peak_dict(p: PeakSample | None) -> dict | None:
     }
 
 
-def _selection_dict(s: Selection, sf: float, sfs: float, catalogue: Catalogue | None) -> dict:
+def _selection_dict(
+    s: Selection, sf: float, sfs: float, catalogue: Catalogue | None, rotor: bool
+) -> dict:
     r = s.requirement
     n = s.need
     d = s.drive
@@ -1177,6 +1327,7 @@ def _selection_dict(s: Selection, sf: float, sfs: float, catalogue: Catalogue | 
             "operating_points": len(r.operating_points),
             "samples": r.samples,
             "worst_case_from": dict(r.worst_case_from),
+            "simulated_inertia_kgm2": r.simulated_inertia_kgm2,
         },
         "with_inertia": {
             "included": n.reflected_inertia_kgm2 > 0.0,
@@ -1230,6 +1381,12 @@ def _selection_dict(s: Selection, sf: float, sfs: float, catalogue: Catalogue | 
         "candidates": s.candidates,
         "passing": dict(s.passing),
         "inertia_unknown": list(s.inertia_unknown),
+        "rotor_mismatch": []
+        if d is None or not rotor
+        else [
+            {"joint": j, "simulated_inertia_kgm2": x}
+            for j, x in rotor_mismatch(r, d.reflected_inertia_kgm2)
+        ],
     }
 
 
@@ -1242,6 +1399,7 @@ def result_to_dict(res: SizingResult, catalogue: Catalogue | None = None) -> dic
     """The whole result as plain JSON-able data (``drives.json``)."""
     sf, sfs = res.safety_factor, res.speed_factor
     reqs = res.requirements
+    rotor = _simulates_rotor(reqs)
     return _finite(
         {
             "source": reqs.source,
@@ -1261,9 +1419,10 @@ def result_to_dict(res: SizingResult, catalogue: Catalogue | None = None) -> dic
             "envelope_model": ENVELOPE_MODEL,
             "inertia_model": INERTIA_MODEL,
             "inertia_included": inertia_included(res),
+            "simulated_inertia_kgm2": {r.name: r.simulated_inertia_kgm2 for r in reqs.requirements},
             "margin": "available / required - 1",
-            "joints": [_selection_dict(s, sf, sfs, catalogue) for s in res.joints],
-            "roles": [_selection_dict(s, sf, sfs, catalogue) for s in res.roles],
+            "joints": [_selection_dict(s, sf, sfs, catalogue, rotor) for s in res.joints],
+            "roles": [_selection_dict(s, sf, sfs, catalogue, rotor) for s in res.roles],
             "uncovered": [s.name for s in res.uncovered],
             "total_mass_kg": total_mass(res),
         }
@@ -1279,6 +1438,7 @@ CSV_COLUMNS = (
     "peak_speed_radps",
     "peak_power_w",
     "reflected_inertia_kgm2",
+    "simulated_inertia_kgm2",
     "inertia_known",
     "peak_torque_incl_inertia_nm",
     "rms_torque_incl_inertia_nm",
@@ -1305,9 +1465,10 @@ CSV_COLUMNS = (
 def result_to_csv(res: SizingResult) -> str:
     """The table as CSV (``drives.csv``): one row per joint, then one per role.
 
-    ``peak_torque_nm`` ... ``peak_power_w`` are the simulated (rigid-body) figures; the
-    ``*_incl_inertia_nm`` ones and the ``req_*`` columns are those of the row's drive, with its
-    reflected inertia added. An uncovered row names the closest candidate, with ``covered``
+    ``peak_torque_nm`` ... ``peak_power_w`` are the simulated figures (rigid-body, or with the
+    rotor ``simulated_inertia_kgm2`` the run had); the ``*_incl_inertia_nm`` ones and the
+    ``req_*`` columns are those of the row's drive, with its reflected inertia in place of the
+    simulated rotor. An uncovered row names the closest candidate, with ``covered``
     False and the shortfall.
     """
     buf = io.StringIO()
@@ -1325,6 +1486,7 @@ def result_to_csv(res: SizingResult) -> str:
             r.peak_speed_radps,
             r.peak_power_w,
             n.reflected_inertia_kgm2,
+            r.simulated_inertia_kgm2,
             "" if d is None else d.inertia_known,
             n.peak_torque_nm,
             n.rms_torque_nm,
@@ -1360,6 +1522,19 @@ def total_mass(res: SizingResult) -> float | None:
     if any(not s.covered for s in res.roles) or not res.roles:
         return None
     return float(sum(len(s.joints) * s.drive.mass_kg for s in res.roles if s.drive))
+
+
+def _rotor_text(reqs: Sequence[Requirement]) -> str:
+    """The simulated rotors per role, ``abduction 0.2312, hip ...``; per leg where they differ."""
+    by_name = {r.name: r.simulated_inertia_kgm2 for r in reqs}
+    parts = []
+    for role in JOINT_ROLES:
+        legs = [(leg, by_name[f"{leg}_{role}"]) for leg in LEGS if f"{leg}_{role}" in by_name]
+        if len({x for _, x in legs}) == 1:
+            parts.append(f"{role} {legs[0][1]:.4f}")
+        elif legs:
+            parts.append(f"{role} " + "/".join(f"{leg} {x:.4f}" for leg, x in legs))
+    return ", ".join(parts)
 
 
 def _pct(x: float | None) -> str:
@@ -1404,6 +1579,20 @@ def format_table(res: SizingResult) -> str:
             "no time series: the reflected-inertia term J N^2 qdd could NOT be included "
             "(rigid-body torques only, an optimistic requirement for high-ratio drives)"
         )
+    rotor = _simulates_rotor(reqs)
+    if rotor:
+        lines += [
+            f"the run simulated rotors, J_run [kg m2]: {_rotor_text(reqs.requirements)}: its "
+            "torques (the rigid column too) include J_run qdd,",
+            (
+                "so each drive adds only (J_refl - J_run) qdd (first-order: '~' notes a row whose "
+                f"J_refl is off J_run by more than {ROTOR_MISMATCH:.0%} of the larger); in the "
+                "peak lines below rigid = tau - J_run qdd."
+                if with_series
+                else "and without the time series no drive's (J_refl - J_run) qdd can be put "
+                "in: the figures hold J_run, whatever the drive."
+            ),
+        ]
     if reqs.failed_variants:
         lines.append(
             f"WARNING: {len(reqs.failed_variants)} sweep variant(s) failed and are not covered "
@@ -1432,6 +1621,24 @@ def format_table(res: SizingResult) -> str:
             return "unknown"
         return f"{d.reflected_inertia_kgm2:.4f}"
 
+    def mismatch(s: Selection) -> list[str]:
+        if not rotor or s.drive is None:
+            return []
+        far = rotor_mismatch(s.requirement, s.drive.reflected_inertia_kgm2)
+        if not far:
+            return []
+        runs = sorted({x for _, x in far})
+        where = (
+            f"J_run {runs[0]:.4f}"
+            if len(runs) == 1
+            else "J_run " + ", ".join(f"{x:.4f} at {j}" for j, x in far)
+        )
+        return [
+            f"{'':<13}   ~ {where} simulated vs J_refl {s.drive.reflected_inertia_kgm2:.4f}: "
+            "the correction (J_refl - J_run) qdd is first-order only, the rotor changes the "
+            "impacts"
+        ]
+
     def block(sels: Sequence[Selection], first: str) -> list[str]:
         out = [f"{first:<13} {head}", units, rule]
         for s in sels:
@@ -1453,6 +1660,7 @@ def format_table(res: SizingResult) -> str:
                 j = f", J_refl {inertia(d)} kg m2" if d is not None else ""
                 out.append(need + f"UNCOVERED (closest: {closest}{j})" + flag(d))
                 out += [f"{'':<13}   - {x}" for x in s.shortfalls]
+            out += mismatch(s)
         return out
 
     lines += ["", "Per joint:"] + block(res.joints, "joint")
@@ -1467,10 +1675,16 @@ def format_table(res: SizingResult) -> str:
             p = s.need.peak_sample
             if p is None or s.drive is None:
                 continue
+            simulated = next(
+                (m.simulated_inertia_kgm2 for m in s.requirement.members if m.name == p.joint),
+                s.requirement.simulated_inertia_kgm2,
+            )
             lines.append(
                 f"  {s.name:<10} {s.need.peak_torque_nm:6.1f} N m at {p.joint} t = {p.time_s:.4f} s"
                 f" = rigid {p.rigid_nm:+.1f} + inertia {p.inertia_nm:+.1f} "
-                f"(qdd {p.accel_radps2:+.0f} rad/s^2, J_refl {s.drive.reflected_inertia_kgm2:.4f})"
+                f"(qdd {p.accel_radps2:+.0f} rad/s^2, J_refl {s.drive.reflected_inertia_kgm2:.4f}"
+                + (f"; J_run {simulated:.4f} simulated" if rotor else "")
+                + ")"
             )
     unknown = sorted({u for s in res.joints + res.roles for u in s.inertia_unknown})
     if unknown:

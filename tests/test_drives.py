@@ -593,3 +593,208 @@ def test_drive_without_inertia_data_is_evaluated_and_flagged(inertia_cat):
     assert "order 4 x No-data QDD for the hip joints" in table
     doc = D.result_to_dict(res, inertia_cat)
     assert doc["joints"][0]["drive"]["inertia_missing"] == ["motor rotor"]
+
+
+# ------------------------------------------------------------ a run that simulated a rotor
+
+
+def _logged(torque_amp: float, j_run: float, name: str = "FL_hip") -> D.Requirement:
+    """The :func:`_sine` joint as a run with a rotor J_run logs it: tau_rigid + J_run qdd."""
+    t = np.arange(-20, 2020) * H
+    v = AMP * OMEGA * np.cos(OMEGA * t)
+    tau = -torque_amp * np.sin(OMEGA * t) + j_run * D.joint_acceleration(t, v)
+    return D.requirement_from_series(
+        name, t, v, tau, window=(0.0, 1.0 - H), simulated_inertia=j_run
+    )
+
+
+QDD_AMP = AMP * OMEGA**2 * math.sin(OMEGA * H) / (OMEGA * H)  # central-difference amplitude
+
+
+@pytest.mark.parametrize("j_refl", [0.1, 0.05, 0.02, 0.0])
+def test_a_run_with_a_rotor_adds_only_the_inertia_it_did_not_simulate(j_refl):
+    j_run = 0.05
+    rigid, run = _sine(40.0), _logged(40.0, j_run)
+    # As simulated, the torque already holds J_run qdd: 40 + 0.05 x 296 = 54.8 N m in phase.
+    assert run.simulated_inertia_kgm2 == run.reflected_inertia_kgm2 == j_run
+    assert run.peak_torque_nm == pytest.approx(40.0 + j_run * QDD_AMP, rel=1e-9)
+    loaded = D.with_inertia(run, j_refl)
+    # tau + (J_refl - J_run) qdd: the rigid run's tau + J_refl qdd, not tau + J_refl qdd again
+    # (which would be 40 + 0.15 x 296 = 84.4 N m for J_refl = 0.1). J_refl < J_run takes the
+    # simulated rotor's surplus off, down to the rigid 40 N m for J_refl = 0.
+    expected = D.with_inertia(rigid, j_refl)
+    assert loaded.peak_torque_nm == pytest.approx(40.0 + j_refl * QDD_AMP, rel=1e-9)
+    for attr in ("peak_torque_nm", "rms_torque_nm", "peak_power_w", "peak_speed_radps"):
+        assert getattr(loaded, attr) == pytest.approx(getattr(expected, attr), rel=1e-9)
+    # The operating points lie on the ellipse of the rigid run's tau + J_refl qdd.
+    pts = np.array(loaded.operating_points)
+    total = 40.0 + j_refl * QDD_AMP
+    np.testing.assert_allclose(
+        (pts[:, 0] / (AMP * OMEGA)) ** 2 + (pts[:, 1] / total) ** 2, 1.0, atol=1e-3
+    )
+    assert loaded.reflected_inertia_kgm2 == j_refl and loaded.simulated_inertia_kgm2 == j_run
+    # The peak sample splits into the rigid-body torque (logged minus J_run qdd) and J_refl qdd.
+    p = loaded.peak_sample
+    assert abs(p.rigid_nm) == pytest.approx(40.0 * abs(p.accel_radps2) / QDD_AMP, rel=1e-6)
+    assert p.inertia_nm == pytest.approx(j_refl * p.accel_radps2)
+    assert p.rigid_nm + p.inertia_nm == pytest.approx(
+        math.copysign(loaded.peak_torque_nm, p.rigid_nm)
+    )
+
+
+def test_a_role_loads_each_leg_with_its_own_simulated_rotor():
+    # Legs that simulated different rotors (a hand-edited summary may say so).
+    runs = {"FL": 0.0, "FR": 0.02, "RL": 0.05, "RR": 0.1}
+    legs = [_logged(10.0 * (k + 1), j, f"{leg}_hip") for k, (leg, j) in enumerate(runs.items())]
+    role = D.role_requirements(legs)["hip"]
+    assert role.simulated_inertia_kgm2 == 0.1  # the largest, a label only
+    loaded = D.with_inertia(role, 0.03)
+    rigid_legs = [_sine(10.0 * (k + 1), f"{leg}_hip") for k, leg in enumerate(runs)]
+    rigid = D.with_inertia(D.role_requirements(rigid_legs)["hip"], 0.03)
+    assert loaded.peak_torque_nm == pytest.approx(40.0 + 0.03 * QDD_AMP, rel=1e-9)
+    assert loaded.peak_torque_nm == pytest.approx(rigid.peak_torque_nm, rel=1e-9)
+    assert loaded.rms_torque_nm == pytest.approx(rigid.rms_torque_nm, rel=1e-9)
+    assert dict(loaded.worst_case_from)["peak_torque_nm"] == "RR_hip"
+    # 0.03 is off every leg's rotor by more than 20% of the larger (FR: 0.01 / 0.03 = 33%);
+    # 0.11 is within 20% of RR's 0.1 only.
+    assert [j for j, _ in D.rotor_mismatch(role, 0.03)] == ["FL_hip", "FR_hip", "RL_hip", "RR_hip"]
+    assert [j for j, _ in D.rotor_mismatch(role, 0.11)] == ["FL_hip", "FR_hip", "RL_hip"]
+
+
+def test_sizing_a_rotor_run_does_not_double_count_and_notes_a_far_rotor(inertia_cat):
+    drives = {d.id: d for d in inertia_cat.drives()}
+    geared = drives["geared"]
+    # The run simulated the geared drive's own 0.1 kg m^2: its check is the simulated torque,
+    # 1.5 x 69.6 = 104.4 > 100 N m, as for the rigid run plus its J qdd (not 40 + 2 x 29.6).
+    run = _logged(40.0, geared.reflected_inertia_kgm2)
+    m = D.evaluate(geared, run, 1.5, 1.2)
+    assert m.peak == pytest.approx(D.evaluate(geared, _sine(40.0), 1.5, 1.2).peak, rel=1e-9)
+    assert m.peak == pytest.approx(100.0 / (1.5 * (40.0 + 0.1 * QDD_AMP)) - 1, rel=1e-9)
+    reqs = D.RequirementSet(tuple(_logged(40.0, 0.1, j) for j in JOINTS), "synthetic", "run")
+    res = D.size_drives(reqs, inertia_cat)
+    hip = next(s for s in res.roles if s.name == "hip")
+    assert hip.covered and hip.drive.id == "qdd"
+    # 0.1 simulated, 0.0036 chosen: the rotor is taken off, the 6:1 drive's put in.
+    assert hip.need.peak_torque_nm == pytest.approx(40.0 + 0.0036 * QDD_AMP, rel=1e-6)
+    table = D.format_table(res)
+    assert (
+        "the run simulated rotors, J_run [kg m2]: abduction 0.1000, hip 0.1000, knee 0.1000"
+        in table
+    )
+    notes = [line for line in table.splitlines() if line.lstrip().startswith("~ ")]
+    assert len(notes) == 15  # every joint and role: 0.0036 is 96% off 0.1
+    assert "J_run 0.1000 simulated vs J_refl 0.0036" in notes[0]
+    doc = D.result_to_dict(res, inertia_cat)
+    assert doc["simulated_inertia_kgm2"]["RR_knee"] == 0.1
+    assert doc["roles"][1]["rotor_mismatch"][0] == {
+        "joint": "FL_hip",
+        "simulated_inertia_kgm2": 0.1,
+    }
+    assert doc["roles"][1]["measured"]["simulated_inertia_kgm2"] == 0.1
+    # A rotor within 20% of the chosen drive's: no note; a rigid run: no rotor lines at all.
+    near = D.RequirementSet(tuple(_logged(40.0, 0.004, j) for j in JOINTS), "synthetic", "run")
+    near_table = D.format_table(D.size_drives(near, inertia_cat))
+    assert "J_run 0.0040 simulated" in near_table
+    assert not [line for line in near_table.splitlines() if line.lstrip().startswith("~ ")]
+    rigid = D.RequirementSet(tuple(_sine(40.0, j) for j in JOINTS), "synthetic", "run")
+    rigid_res = D.size_drives(rigid, inertia_cat)
+    assert "J_run" not in D.format_table(rigid_res)
+    assert all(not s["rotor_mismatch"] for s in D.result_to_dict(rigid_res)["roles"])
+
+
+def test_invalid_inertias_are_refused_with_the_field_and_range():
+    with pytest.raises(
+        ConfigError, match=r"reflected_inertia_kgm2 = -0\.01; valid range \[0, inf\)"
+    ):
+        D.with_inertia(_logged(40.0, 0.05), -0.01)
+    with pytest.raises(
+        ConfigError, match=r"simulated_inertia_kgm2 = -0\.1; valid range \[0, inf\)"
+    ):
+        D.Requirement("FL_hip", 1.0, 1.0, 1.0, 1.0, simulated_inertia_kgm2=-0.1)
+    with pytest.raises(ConfigError, match=r"FL_hip: simulated_inertia = nan; valid range"):
+        _logged(40.0, math.nan)
+
+
+def _summary_only_run(tmp_path: Path, rotor: object = None, drop: bool = False) -> Path:
+    """A run directory with a summary.json and no MCAP (no series, so no window needed)."""
+    run = tmp_path / "run"
+    run.mkdir(exist_ok=True)
+    summary: dict = {"joints": _joints(1.0)}
+    if not drop:
+        summary["rotor_inertia_kgm2"] = rotor
+    (run / "summary.json").write_text(json.dumps(summary))
+    return run
+
+
+def test_a_summary_without_the_rotor_key_reads_as_a_rigid_run(tmp_path):
+    reqs = D.load_requirements(_summary_only_run(tmp_path, drop=True))
+    assert [r.simulated_inertia_kgm2 for r in reqs.requirements] == [0.0] * 12
+    assert [r.reflected_inertia_kgm2 for r in reqs.requirements] == [0.0] * 12
+    rotor = {j: (0.04 if j.endswith("_hip") else 0.0) for j in JOINTS}
+    reqs = D.load_requirements(_summary_only_run(tmp_path, rotor))
+    got = {r.name: r.simulated_inertia_kgm2 for r in reqs.requirements}
+    assert got == rotor
+    # Without the MCAP nothing can be added or taken off: the figures stay the simulated ones.
+    hip = reqs.requirements[JOINTS.index("FL_hip")]
+    assert D.with_inertia(hip, 0.2) is hip
+
+
+@pytest.mark.parametrize(
+    ("value", "expected"),
+    [
+        (-0.01, "rotor_inertia_kgm2.FL_hip = -0.01 is out of range; valid range [0, 10]"),
+        (math.nan, "rotor_inertia_kgm2.FL_hip = nan is not finite; valid range [0, 10]"),
+        (math.inf, "rotor_inertia_kgm2.FL_hip = inf is not finite; valid range [0, 10]"),
+        ("0.1", "rotor_inertia_kgm2.FL_hip = '0.1'; must be a number, valid range [0, 10]"),
+        (True, "rotor_inertia_kgm2.FL_hip = True; must be a number"),
+    ],
+)
+def test_bad_simulated_rotor_inertia_in_the_summary_is_named(tmp_path, value, expected):
+    rotor = dict.fromkeys(JOINTS, 0.0)
+    rotor["FL_hip"] = value
+    run = _summary_only_run(tmp_path, rotor)  # json writes NaN and Infinity, and reads them
+    with pytest.raises(ConfigError) as exc:
+        D.load_requirements(run)
+    assert expected in str(exc.value) and "summary.json" in str(exc.value)
+
+
+@pytest.mark.parametrize(
+    ("rotor", "expected"),
+    [
+        ([0.0, 0.04, 0.0], "rotor_inertia_kgm2 must be a mapping of the 12 joints"),
+        ({"FL_hip": 0.04}, "rotor_inertia_kgm2.FL_abduction missing"),
+    ],
+)
+def test_malformed_simulated_rotor_inertia_is_named(tmp_path, rotor, expected):
+    with pytest.raises(ConfigError, match=expected):
+        D.load_requirements(_summary_only_run(tmp_path, rotor))
+
+
+def test_real_run_with_a_rotor_key_corrects_by_the_difference(short_run, tmp_path):
+    """The short run's files, relabelled as if its hips had simulated 0.05 kg m^2: the same
+    series then reads as tau_run, to which a 0.05 drive adds nothing and a 0.2 one 0.15 qdd."""
+    import shutil
+
+    run = tmp_path / "relabelled"
+    shutil.copytree(short_run, run, ignore=shutil.ignore_patterns("*.rrd", "drives.*"))
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["rotor_inertia_kgm2"] == dict.fromkeys(JOINTS, 0.0)  # a rigid run says so
+    summary["rotor_inertia_kgm2"] = {j: (0.05 if j.endswith("_hip") else 0.0) for j in JOINTS}
+    (run / "summary.json").write_text(json.dumps(summary))
+    rigid = {r.name: r for r in D.load_requirements(short_run).requirements}
+    relabelled = {r.name: r for r in D.load_requirements(run).requirements}
+    hip, knee = relabelled["RL_hip"], relabelled["RL_knee"]
+    assert hip.simulated_inertia_kgm2 == 0.05 and knee.simulated_inertia_kgm2 == 0.0
+    same = D.with_inertia(hip, 0.05)
+    assert same.peak_torque_nm == pytest.approx(summary["joints"]["RL_hip"]["peak_Nm"], rel=1e-9)
+    heavier = D.with_inertia(hip, 0.2)
+    assert heavier.peak_torque_nm == pytest.approx(
+        D.with_inertia(rigid["RL_hip"], 0.15).peak_torque_nm, rel=1e-12
+    )
+    assert heavier.peak_torque_nm != pytest.approx(
+        D.with_inertia(rigid["RL_hip"], 0.2).peak_torque_nm, rel=1e-3
+    )
+    # The knees simulated no rotor: they add the whole J qdd, as before.
+    assert D.with_inertia(knee, 0.2).peak_torque_nm == pytest.approx(
+        D.with_inertia(rigid["RL_knee"], 0.2).peak_torque_nm, rel=1e-12
+    )
