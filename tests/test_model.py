@@ -155,3 +155,17 @@ def test_rotor_inertia_becomes_armature_and_servo_load(params):
         # The servo moves the rotor too: its gains are set on the load inertia plus J.
         assert loaded.servo_inertia[role] == pytest.approx(bare.servo_inertia[role] + rotor[k])
     assert np.all(qmodel.rotor_inertia(qmodel.load_scene()) == 0.0)
+
+
+def test_rotors_selected_file_holds_the_catalogue_drives():
+    """models/rotors_selected.toml simulates the rotors docs/drives.md names."""
+    from quadsim.drives import load_catalogue
+    from quadsim.params import load_params
+
+    rotor = load_params(MODELS_DIR / "rotors_selected.toml").servo.rotor_inertia
+    j = {d.id: d.reflected_inertia_kgm2 for d in load_catalogue().drives()}
+    abduction = next(k for k in j if "ak80_64" in k)
+    knee = next(k for k in j if "ak10_9" in k)
+    assert rotor == pytest.approx(
+        (j[abduction], j["kollmorgen_tbm_6013_a+apex_af060_r50"], j[knee]), rel=1e-6
+    )
