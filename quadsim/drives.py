@@ -868,9 +868,9 @@ def requirements_from_sweep(path: str | Path) -> RequirementSet:
     format (``scripts/sweep.py`` writes such a ``results.json``). A variant is named by its
     ``name``, ``label`` or ``id`` key, else by its index, followed by its parameter ``values``.
     Failed variants are returned for the report; their loads are unknown, so the sizing holds
-    only for the variants that ran. Sweep rows do not say which rotor a variant simulated
-    (``quadsim.sweep.run_variant`` writes no ``rotor_inertia_kgm2``), so J_run is taken as 0;
-    without a time series no inertia term is added either way.
+    only for the variants that ran. A sweep has no time series, so no inertia term is added
+    to its figures (J_run is taken as 0); a row's ``rotor_inertia_kgm2`` says which rotor the
+    variant simulated, whose J qdd its figures then already hold.
 
     Raises:
       ConfigError: Malformed file, a malformed ok variant, or no ok variant at all.

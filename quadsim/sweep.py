@@ -202,6 +202,7 @@ def run_variant(index: int, values: dict[str, float], sweep: SweepSpec) -> dict[
                     "max_abs_roll_deg",
                     "max_abs_pitch_deg",
                     "weight_balance",
+                    "rotor_inertia_kgm2",
                 )
             }
         )

@@ -79,6 +79,7 @@ def test_cli_parallel_run_writes_tables(tmp_path, load_script):
     rows = json.loads((out / "results.json").read_text())
     assert len(rows) == 4 and all(r["status"] == "ok" for r in rows)
     assert set(rows[0]["joints"]) == set(JOINTS)
+    assert set(rows[0]["rotor_inertia_kgm2"].values()) == {0.0}  # the default robot has none
     # A heavier payload needs more knee torque at the same speed.
     by = {(r["values"]["speed"], r["values"]["payload_mass"]): r for r in rows}
     assert (
