@@ -154,8 +154,12 @@ class RrdLog:
         self._stream = rr.RecordingStream(APP_ID, recording_id=recording_id)
         bp = blueprint()
         if spawn:
-            self._stream.spawn(default_blueprint=bp)
-        self._stream.save(self.path, default_blueprint=bp)
+            # save() alone would replace the viewer's sink: start the viewer without
+            # connecting, then send to both it (its default port) and the file.
+            self._stream.spawn(connect=False)
+            self._stream.set_sinks(rr.GrpcSink(), rr.FileSink(self.path), default_blueprint=bp)
+        else:
+            self._stream.save(self.path, default_blueprint=bp)
         log_static(self._stream, model)
         self._frame_step = max(1, int(round(1.0 / (frame_rate * sample_period))))
         self._samples = 0
