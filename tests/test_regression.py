@@ -151,3 +151,11 @@ def test_paper_gait_peaks_at_the_singular_end_of_swing(paper_claims, role):
 def test_paper_gait_walks_and_carries_its_weight(paper_claims):
     _check(paper_claims, "walks at the commanded speed within 10%")
     _check(paper_claims, "feet carry the weight within 2%")
+
+
+@pytest.mark.parametrize("role", ["hip", "knee"])
+def test_paper_gait_torques_within_the_papers_bounds(paper_claims, role):
+    """Claim 3 on the paper's own gait: hip within 25 N m, knee within 50 N m, outside the
+    singular windows (the paper sizes its drives "except for Jacobi singular state")."""
+    bound = {"hip": 25, "knee": 50}[role]
+    _check(paper_claims, f"{role} |tau| <= {bound} N m outside singular windows")
