@@ -445,6 +445,15 @@ def set_consistent_damping(model: mujoco.MjModel) -> mujoco.MjModel:
     return model
 
 
+def has_rotor_numeric(model: mujoco.MjModel) -> bool:
+    """Whether the model was built by this quadsim (it names its rotor armature)."""
+    try:
+        model.numeric(ROTOR_NUMERIC)
+    except KeyError:
+        return False
+    return True
+
+
 def rotor_inertia(model: mujoco.MjModel) -> np.ndarray:
     """The physical (rotor) share of each joint's armature, ``JOINTS`` order [kg m^2].
 

@@ -29,7 +29,7 @@ from mujoco import rollout
 from quadsim.errors import ConfigError, SimulationError
 from quadsim.gait import Gait, check_reach, setpoints
 from quadsim.kinematics import LegGeometry
-from quadsim.model import rotor_inertia
+from quadsim.model import has_rotor_numeric, rotor_inertia
 from quadsim.params import JOINTS, LEGS
 
 CONTACT_THRESHOLD = 1.0
@@ -187,7 +187,17 @@ def damping_scheme(model: mujoco.MjModel) -> str:
     kv = -model.actuator_biasprm[layout.actuator, 2]
     armature = model.dof_armature[layout.joint_dof]
     numerical = armature - rotor_inertia(model)
-    if model.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER and np.any(numerical > 1e-12):
+    euler = model.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER
+    if not euler and has_rotor_numeric(model) and np.any(numerical > 1e-5 * armature.max()):
+        # Another integrator on top of the armature would damp twice (implicitfast) or log
+        # the armature's reaction as torque (RK4).
+        name = mujoco.mjtIntegrator(model.opt.integrator).name
+        raise ConfigError(
+            f"model.opt.integrator = {name}, but the model was built for consistent servo "
+            "damping (joint armature dt x kv), which needs mjINT_EULER: build it with "
+            "sim.consistent_damping = false to use another integrator"
+        )
+    if euler and np.any(numerical > 1e-12):
         dt = float(model.opt.timestep)
         # The MJCF keeps 6 significant digits of each number.
         if not np.allclose(numerical, dt * kv, rtol=1e-5, atol=1e-5 * float(armature.max())):
@@ -281,6 +291,7 @@ class _Stepper:
         self._stopped = threading.Event()
         self._thread = threading.Thread(target=self._work, name="quadsim-rollout", daemon=True)
         self._switch = sys.getswitchinterval()
+        self._set: float | None = None
 
     def feed(self, ctrl: np.ndarray) -> None:
         """Queue the controls of the next chunk, shape (nstep, nu)."""
@@ -289,7 +300,9 @@ class _Stepper:
     def start(self) -> None:
         # The stepping thread needs the GIL for a moment at each rollout call and return;
         # with the default 5 ms switch interval it would idle that long behind the logging.
-        sys.setswitchinterval(min(self._switch, 5e-4))
+        self._switch = sys.getswitchinterval()
+        self._set = min(self._switch, 5e-4)
+        sys.setswitchinterval(self._set)
         self._thread.start()
 
     def _work(self) -> None:
@@ -329,6 +342,11 @@ class _Stepper:
                 self.state0 = state[0, -1].copy()
                 self.warm = data.qacc_warmstart.copy()
                 self._results.put((state[0], sensor[0], warned))
+                if not np.isfinite(self.state0).all():
+                    # Diverged: the caller stops at this chunk; stepping on from NaN would
+                    # only make MuJoCo print its warnings again.
+                    self._results.put(SimulationError("stepping stopped at a non-finite state"))
+                    return
             except BaseException as exc:  # handed to the processing thread
                 self._results.put(exc)
                 return
@@ -349,7 +367,10 @@ class _Stepper:
         self._controls.put(None)
         if self._thread.is_alive():
             self._thread.join()
-        sys.setswitchinterval(self._switch)
+        # Only if nobody changed it since (another run in another thread, say).
+        if self._set is not None and sys.getswitchinterval() == self._set:
+            sys.setswitchinterval(self._switch)
+        self._set = None
 
 
 def run(
@@ -492,6 +513,13 @@ def run(
                 # logs run up to the failure instead of the last whole second.
                 limit = failure.time_s if failure.time_s is not None else time[start]
                 rows = rows[time[start + rows] < limit - 0.5 * dt]
+            vel = sensor[:, layout.vel]
+            vel_next = np.vstack([vel[1:], state[-1:, 1 + nq + layout.joint_dof]])
+            if failure is not None:
+                # A sample whose next state is already bad has no torque (it needs v[k+1]):
+                # it would be refused by the logs and hide the divergence error.
+                good = np.isfinite(sensor[rows]).all(axis=1) & np.isfinite(vel_next[rows]).all(1)
+                rows = rows[: int(np.argmin(good)) if not good.all() else rows.size]
             k0, k1 = filled, filled + rows.size
             s = sensor[rows]
             # With implicit servo damping it acts at the end-of-step velocity: the torque that
@@ -500,8 +528,6 @@ def run(
             # scheme that share is the armature's reaction dt kv qacc. With implicitfast a
             # force-clamped actuator has no velocity derivative, so MuJoCo integrates it
             # explicitly and its sensor reading is already the applied torque.
-            vel = sensor[:, layout.vel]
-            vel_next = np.vstack([vel[1:], state[-1:, 1 + nq + layout.joint_dof]])
             raw = s[:, layout.torque]
             free = np.abs(raw) < force_limit[None, :] * (1 - 1e-12)
             dv = (vel_next - vel)[rows]
@@ -521,7 +547,13 @@ def run(
             out["trunk_angvel"][k0:k1] = s[:, layout.trunk_angvel]
             filled = k1
             if on_chunk is not None and (failure is None or k1 > k0):
-                on_chunk(Record(**{k: v[k0:k1] for k, v in out.items()}, timestep=dt, gait=gait))
+                chunk = Record(**{k: v[k0:k1] for k, v in out.items()}, timestep=dt, gait=gait)
+                try:
+                    on_chunk(chunk)
+                except Exception as exc:
+                    if failure is not None:  # the run's own failure is the error to report
+                        raise failure from exc
+                    raise
             if failure is not None:
                 raise failure
     finally:

@@ -205,3 +205,33 @@ def test_with_a_rotor_the_logged_torque_also_accelerates_it(params, tmp_path):
         assert np.all(np.sqrt(np.mean((with_rotor - logged) ** 2, axis=0)) <= 0.01 * span)
         # The rotor's share is not small: without it eq. 9 misses by more than 5%.
         assert np.any(np.sqrt(np.mean((rigid - logged) ** 2, axis=0)) > 0.05 * span)
+
+
+def test_a_sudden_nan_keeps_every_sample_before_it(scene, monkeypatch):
+    """A state that turns non-finite mid-chunk (MuJoCo's bad-acceleration case with autoreset
+    off): the divergence is the error, and every sample whose torque exists is handed on."""
+    real = sim.rollout.rollout
+    calls = []
+
+    def nan_in_second_chunk(model, data, s0, ctrl, **kw):
+        out = real(model, data, s0, ctrl, **kw)
+        calls.append(1)
+        if len(calls) == 2:  # the state after step 100 of the second chunk is NaN
+            kw["state"][0, 100:, 1 + model.nq + 8] = np.nan
+            kw["sensordata"][0, 101:, :] = np.nan
+        return out
+
+    monkeypatch.setattr(sim.rollout, "rollout", nan_in_second_chunk)
+    got = []
+    with pytest.raises(SimulationError, match=r"diverged at t = 0\.5505 s"):
+        sim.run(scene, G.load_gait("trot"), 3.0, chunk_seconds=0.5, on_chunk=got.append)
+    assert [len(c) for c in got] == [1000, 100]  # sample 100's torque needs the NaN state
+    assert all(np.isfinite(c.torque).all() for c in got)
+    assert len(calls) == 2  # the stepping thread stops at the non-finite state
+
+
+def test_a_consistent_model_on_another_integrator_is_refused(scene):
+    model = scene.__copy__()
+    model.opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST  # would damp twice
+    with pytest.raises(ConfigError, match="mjINT_EULER"):
+        sim.run(model, G.load_gait("trot"), 1.0)
