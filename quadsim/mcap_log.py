@@ -241,6 +241,7 @@ class McapLog:
         self._end_time = 0
         self._seq = 0
         self.closed = False
+        self._broken = False
         self._file.write(MCAP0_MAGIC)
         builder = RecordBuilder()
         Header(profile="", library="quadsim").write(builder)
@@ -299,11 +300,26 @@ class McapLog:
             starts = offset + np.concatenate(([0], np.cumsum(record_size[:-1])))
             indexes.append((channel.id, np.column_stack((stamps, starts)).astype("<u8")))
             offset += int(record_size.sum())
-            self._counts[channel.id] += n
-        self._seq += n
         records = b"".join(pieces)
         start, end = int(stamps.min()), int(stamps.max())
-        self._write_chunk(records, start, end, indexes)
+        offset, indexed = self._file.tell(), len(self._chunk_indexes)
+        try:
+            self._write_chunk(records, start, end, indexes)
+        except BaseException:
+            # A chunk cut short (full disk, signal) would end the file in a torn record and
+            # its index in the summary: drop both, so the file stays readable up to the last
+            # whole chunk. If even that fails, the file keeps its .partial name.
+            del self._chunk_indexes[indexed:]
+            try:
+                self._file.seek(offset)
+                self._file.truncate()
+            except OSError:
+                self._broken = True
+            raise
+        # Counted only once the chunk is in the file, so the summary matches it.
+        for channel in self._channels:
+            self._counts[channel.id] += n
+        self._seq += n
         self._start_time = start if self._start_time is None else min(self._start_time, start)
         self._end_time = max(self._end_time, end)
 
@@ -412,6 +428,8 @@ class McapLog:
         """
         if self.closed:
             return self.path if ok else self.incomplete
+        if self._broken:
+            raise OSError(f"{self.partial}: a chunk could not be written; the file is left as is")
         self._finish()
         self._file.close()
         self.closed = True

@@ -109,3 +109,35 @@ def test_non_finite_values_are_refused(record, tmp_path):
     with pytest.raises(SimulationError, match=r"non-finite torque at t = 0\.0020 s"):
         log.write(bad)
     assert log.close(ok=False).name == "bad.INCOMPLETE.mcap"
+
+
+def test_a_chunk_cut_short_leaves_the_file_whole(record, tmp_path):
+    """An I/O error part way through a chunk (full disk, say): the chunk and its index are
+    dropped, so the file reads back whole up to the last chunk that was written."""
+    log = mcap_log.McapLog(tmp_path / "cut.mcap")
+    log.write(record.slice(slice(0, 20)))
+    real = log._file
+
+    class FailsOnThirdWrite:
+        writes = 0
+
+        def __getattr__(self, name):
+            return getattr(real, name)
+
+        def write(self, data):
+            FailsOnThirdWrite.writes += 1
+            if FailsOnThirdWrite.writes == 3:  # the chunk and one index header are out
+                raise OSError(28, "No space left on device")
+            return real.write(data)
+
+    log._file = FailsOnThirdWrite()
+    with pytest.raises(OSError, match="No space"):
+        log.write(record.slice(slice(20, 40)))
+    log._file = real
+    path = log.close(ok=False)
+    for recover in (False, True):
+        data = mcap_log.read_mcap(path, recover=recover)
+        assert len(data["time"]) == 20 and data["complete"]
+    with path.open("rb") as f:
+        stats = make_reader(f, validate_crcs=True).get_summary().statistics
+    assert stats.message_count == 4 * 20 and stats.chunk_count == 1
