@@ -420,6 +420,37 @@ class McapLog:
         self._file.write(builder.end())
         self._file.write(MCAP0_MAGIC)
 
+    def finish(self) -> None:
+        """Write the summary and close the file, still under its ``.partial`` name.
+
+        Raises:
+          OSError: The file cannot be finished (a chunk was cut short and could not be
+            removed, or the disk is full); it keeps its ``.partial`` name.
+        """
+        if self.closed:
+            return
+        if self._broken:
+            raise OSError(f"{self.partial}: a chunk could not be written; the file is left as is")
+        self._finish()
+        self._file.close()
+        self.closed = True
+
+    def rename(self, ok: bool) -> Path:
+        """Give the finished file its final name, or mark it incomplete.
+
+        Returns:
+          The new path.
+        """
+        final = self.path if ok else self.incomplete
+        os.replace(self.partial, final)
+        return final
+
+    def discard(self) -> None:
+        """Close and delete the file (a run that never started)."""
+        self._file.close()
+        self.closed = True
+        self.partial.unlink(missing_ok=True)
+
     def close(self, ok: bool = True) -> Path:
         """Finish the file; rename it to its final name, or mark it incomplete.
 
@@ -428,14 +459,8 @@ class McapLog:
         """
         if self.closed:
             return self.path if ok else self.incomplete
-        if self._broken:
-            raise OSError(f"{self.partial}: a chunk could not be written; the file is left as is")
-        self._finish()
-        self._file.close()
-        self.closed = True
-        final = self.path if ok else self.incomplete
-        os.replace(self.partial, final)
-        return final
+        self.finish()
+        return self.rename(ok)
 
 
 def read_mcap(path: str | Path, recover: bool = False) -> dict[str, Any]:

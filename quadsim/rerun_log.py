@@ -153,6 +153,7 @@ class RrdLog:
         self.model = model
         self._stream = rr.RecordingStream(APP_ID, recording_id=recording_id)
         bp = blueprint()
+        self._spawned = spawn
         if spawn:
             # save() alone would replace the viewer's sink: start the viewer without
             # connecting, then send to both it (its default port) and the file.
@@ -221,10 +222,10 @@ class RrdLog:
                 columns=rr.Transform3D.columns(translation=pos[:, b], quaternion=_xyzw(quat[:, b])),
             )
         self._path_points.append(rec.trunk_pos[frames])
-        # Wait until this batch is in the file: the SDK's writer thread can fall behind on a
-        # busy machine, and the recording would pile up in memory (a 60 s trot once peaked
-        # at 395 MB instead of 310 MB without this).
-        stream.flush()
+        # Wait until this batch is in the file, which bounds the memory the SDK holds. Not
+        # with a live viewer: a flush waits for its connection too, and fails when the viewer
+        # is gone (the file still gets everything at the end).
+        stream.flush(timeout_sec=0 if self._spawned else 1e38)
 
     def close(self) -> Path:
         """Log the trunk's path and finish the file (footer included).

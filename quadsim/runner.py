@@ -239,9 +239,14 @@ class _Logs:
         if rerun:
             from quadsim import rerun_log  # rerun-sdk's import is slow: pay it only when used
 
-            self.rrd = rerun_log.RrdLog(
-                out_dir / f"{name}.rrd.partial", model, sample_period=sample_period, spawn=spawn
-            )
+            try:
+                self.rrd = rerun_log.RrdLog(
+                    out_dir / f"{name}.rrd.partial", model, sample_period=sample_period, spawn=spawn
+                )
+            except BaseException:
+                if self.mcap is not None:  # nothing ran: leave no file behind
+                    self.mcap.discard()
+                raise
         self.busy = {kind: 0.0 for kind, sink in self._sinks()}
         """Wall time spent in each writer [s], by kind ('mcap', 'rrd')."""
 
@@ -258,23 +263,38 @@ class _Logs:
     def close(self, ok: bool) -> dict[str, Path]:
         """Finish the files under their final names, or as INCOMPLETE when the run failed.
 
+        Every writer is finished first and the files renamed only then, so that no file gets
+        its final name when another one could not be finished.
+
         Returns:
           The files, by kind ('mcap', 'rrd').
+
+        Raises:
+          OSError or the writer's error: A writer could not finish a successful run; the
+            other files are then marked INCOMPLETE too.
         """
-        paths: dict[str, Path] = {}
+        finished: list[str] = []
+        error: BaseException | None = None
         for kind, sink in self._sinks():
             try:
                 if isinstance(sink, mcap_log.McapLog):
-                    paths[kind] = sink.close(ok=ok)
+                    sink.finish()
                 else:
                     sink.close()
-                    final = f"{self.name}.rrd" if ok else f"{self.name}.INCOMPLETE.rrd"
-                    paths[kind] = sink.path.replace(self.out_dir / final)
-            except Exception:
-                if ok:
-                    raise
-                # The run's own error is on its way up; a writer that cannot finish (e.g. a
-                # full disk) leaves its .partial file, which never looks complete.
+                finished.append(kind)
+            except Exception as exc:
+                # A writer that cannot finish (e.g. a full disk) leaves its .partial file,
+                # which never looks complete.
+                error = error or exc
+        complete = ok and error is None
+        paths: dict[str, Path] = {}
+        if self.mcap is not None and "mcap" in finished:
+            paths["mcap"] = self.mcap.rename(complete)
+        if self.rrd is not None and "rrd" in finished:
+            final = f"{self.name}.rrd" if complete else f"{self.name}.INCOMPLETE.rrd"
+            paths["rrd"] = self.rrd.path.replace(self.out_dir / final)
+        if ok and error is not None:
+            raise error
         return paths
 
 

@@ -161,3 +161,29 @@ def test_bench_prints_its_figures(load_script, capsys):
         assert bench.main(bad) == 2
         err = capsys.readouterr().err
         assert name in err and "valid range" in err and len(err.strip().splitlines()) == 1
+
+
+def test_no_final_name_when_a_writer_cannot_finish(tmp_path, monkeypatch):
+    """The .rrd cannot be finished (disk full, say): the MCAP does not get its final name
+    either, and no summary is written."""
+
+    def full_disk(self):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(rerun_log.RrdLog, "close", full_disk)
+    out = tmp_path / "r"
+    with pytest.raises(OSError, match="No space"):
+        runner.run(G.load_gait("trot"), 1.5, out, progress=False)
+    assert sorted(p.name for p in out.iterdir()) == ["trot.INCOMPLETE.mcap", "trot.rrd.partial"]
+    assert mcap_log.read_mcap(out / "trot.INCOMPLETE.mcap")["complete"]
+
+
+def test_a_writer_that_cannot_start_leaves_no_file(tmp_path, monkeypatch):
+    def no_viewer(self, *args, **kwargs):
+        raise RuntimeError("cannot start the viewer")
+
+    monkeypatch.setattr(rerun_log.RrdLog, "__init__", no_viewer)
+    out = tmp_path / "r"
+    with pytest.raises(RuntimeError, match="viewer"):
+        runner.run(G.load_gait("trot"), 1.5, out, progress=False)
+    assert list(out.iterdir()) == []
