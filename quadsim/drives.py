@@ -388,6 +388,10 @@ class JointSeries:
     accel: np.ndarray
     """Joint acceleration qdd [rad/s^2], shape (N,): :func:`joint_acceleration` of the whole
     log, then cut to the window (so the window's first and last samples are central too)."""
+    step_accel: np.ndarray | None = None
+    """Forward difference (v[k+1] - v[k]) / dt [rad/s^2], shape (N,): the acceleration the
+    simulation applied at sample k (Euler), so the one its rotor's J_run qdd share was made
+    with, exactly when every step is logged; None: taken as ``accel``."""
 
 
 @dataclass(frozen=True)
@@ -599,11 +603,18 @@ def _loaded_figures(
       samples: Samples in the window.
       simulated: The rotor inertia J_run the run simulated [kg m^2].
     """
-    # Only the share the run did not simulate is added: J_run qdd is in the logged torque.
-    total = series.torque + (inertia - simulated) * series.accel
+    if simulated > 0.0 and series.step_accel is not None:
+        # The run's torque holds its rotor's J_run qdd exactly, with the acceleration the run
+        # applied (a forward difference): the drive's J - J_run is added with that one too,
+        # so a drive with the simulated rotor gets the simulated torque itself.
+        qdds = series.step_accel
+    else:
+        qdds = series.accel  # a rigid run: the central estimate of qdd
+    rigid = series.torque - simulated * qdds
+    total = series.torque + (inertia - simulated) * qdds
     mag = np.abs(total)
     k = int(np.argmax(mag))
-    qdd = float(series.accel[k])
+    qdd = float(qdds[k])
     return Requirement(
         name=name,
         peak_torque_nm=float(mag[k]),
@@ -617,9 +628,9 @@ def _loaded_figures(
         peak_sample=PeakSample(
             joint=name,
             time_s=float(series.time[k]),
-            rigid_nm=float(series.torque[k]) - simulated * qdd,
+            rigid_nm=float(rigid[k]),
             inertia_nm=inertia * qdd,
-            accel_radps2=float(series.accel[k]),
+            accel_radps2=qdd,
         ),
         series=series,
     )
@@ -661,8 +672,11 @@ def requirement_from_series(
             "shape (N,)"
         )
     accel = joint_acceleration(t, v)
+    step = np.empty_like(v)
+    step[:-1] = np.diff(v) / np.diff(t)
+    step[-1] = step[-2] if v.size > 1 else 0.0  # the last sample has no next velocity
     keep = _window_mask(t, window, name)
-    series = JointSeries(t[keep], v[keep], tau[keep], accel[keep])
+    series = JointSeries(t[keep], v[keep], tau[keep], accel[keep], step[keep])
     if not (math.isfinite(simulated_inertia) and simulated_inertia >= 0.0):
         raise ConfigError(
             f"{name}: simulated_inertia = {simulated_inertia!r}; valid range [0, inf) kg m^2"
@@ -1585,7 +1599,8 @@ def format_table(res: SizingResult) -> str:
             f"the run simulated rotors, J_run [kg m2]: {_rotor_text(reqs.requirements)}: its "
             "torques (the rigid column too) include J_run qdd,",
             (
-                "so each drive adds only (J_refl - J_run) qdd (first-order: '~' notes a row whose "
+                "so each drive adds only (J_refl - J_run) qdd, with qdd the forward difference "
+                "(the acceleration the run applied; first-order: '~' notes a row whose "
                 f"J_refl is off J_run by more than {ROTOR_MISMATCH:.0%} of the larger); in the "
                 "peak lines below rigid = tau - J_run qdd."
                 if with_series

@@ -599,10 +599,12 @@ def test_drive_without_inertia_data_is_evaluated_and_flagged(inertia_cat):
 
 
 def _logged(torque_amp: float, j_run: float, name: str = "FL_hip") -> D.Requirement:
-    """The :func:`_sine` joint as a run with a rotor J_run logs it: tau_rigid + J_run qdd."""
+    """The :func:`_sine` joint as a run with a rotor J_run logs it: tau_rigid + J_run qdd,
+    with the acceleration the (Euler) simulation applied, (v[k+1] - v[k]) / h."""
     t = np.arange(-20, 2020) * H
     v = AMP * OMEGA * np.cos(OMEGA * t)
-    tau = -torque_amp * np.sin(OMEGA * t) + j_run * D.joint_acceleration(t, v)
+    applied = np.append(np.diff(v), v[-1] - v[-2]) / H
+    tau = -torque_amp * np.sin(OMEGA * t) + j_run * applied
     return D.requirement_from_series(
         name, t, v, tau, window=(0.0, 1.0 - H), simulated_inertia=j_run
     )
@@ -614,28 +616,31 @@ QDD_AMP = AMP * OMEGA**2 * math.sin(OMEGA * H) / (OMEGA * H)  # central-differen
 @pytest.mark.parametrize("j_refl", [0.1, 0.05, 0.02, 0.0])
 def test_a_run_with_a_rotor_adds_only_the_inertia_it_did_not_simulate(j_refl):
     j_run = 0.05
-    rigid, run = _sine(40.0), _logged(40.0, j_run)
-    # As simulated, the torque already holds J_run qdd: 40 + 0.05 x 296 = 54.8 N m in phase.
+    run = _logged(40.0, j_run)
+    # As simulated, the torque already holds J_run qdd: about 40 + 0.05 x 296 = 54.8 N m.
     assert run.simulated_inertia_kgm2 == run.reflected_inertia_kgm2 == j_run
-    assert run.peak_torque_nm == pytest.approx(40.0 + j_run * QDD_AMP, rel=1e-9)
     loaded = D.with_inertia(run, j_refl)
-    # tau + (J_refl - J_run) qdd: the rigid run's tau + J_refl qdd, not tau + J_refl qdd again
-    # (which would be 40 + 0.15 x 296 = 84.4 N m for J_refl = 0.1). J_refl < J_run takes the
-    # simulated rotor's surplus off, down to the rigid 40 N m for J_refl = 0.
-    expected = D.with_inertia(rigid, j_refl)
-    assert loaded.peak_torque_nm == pytest.approx(40.0 + j_refl * QDD_AMP, rel=1e-9)
-    for attr in ("peak_torque_nm", "rms_torque_nm", "peak_power_w", "peak_speed_radps"):
-        assert getattr(loaded, attr) == pytest.approx(getattr(expected, attr), rel=1e-9)
-    # The operating points lie on the ellipse of the rigid run's tau + J_refl qdd.
-    pts = np.array(loaded.operating_points)
-    total = 40.0 + j_refl * QDD_AMP
-    np.testing.assert_allclose(
-        (pts[:, 0] / (AMP * OMEGA)) ** 2 + (pts[:, 1] / total) ** 2, 1.0, atol=1e-3
-    )
+    # tau_run + (J_refl - J_run) qdd, with the acceleration the run applied: the rigid torque
+    # plus J_refl qdd, not tau_run + J_refl qdd again (which would be 40 + 0.15 x 296 = 84.4
+    # N m for J_refl = 0.1). J_refl < J_run takes the simulated rotor's surplus off.
+    ser = run.series
+    total = -40.0 * np.sin(OMEGA * ser.time) + j_refl * ser.step_accel
+    assert loaded.peak_torque_nm == pytest.approx(np.abs(total).max(), rel=1e-9)
+    assert loaded.rms_torque_nm == pytest.approx(np.sqrt(np.mean(total**2)), rel=1e-9)
+    assert loaded.peak_power_w == pytest.approx(np.abs(total * ser.speed).max(), rel=1e-9)
+    if j_refl == j_run:  # the drive the run simulated: its torque as simulated
+        assert loaded.peak_torque_nm == pytest.approx(run.peak_torque_nm, rel=1e-12)
+    if j_refl == 0.0:  # no rotor: the rigid 40 N m exactly
+        assert loaded.peak_torque_nm == pytest.approx(40.0, rel=1e-9)
+    # The operating points are those of the logged torque with J_refl in place of J_run.
+    front = D.pareto_front(ser.speed, ser.torque + (j_refl - j_run) * ser.step_accel)
+    np.testing.assert_array_equal(loaded.operating_points, front)
     assert loaded.reflected_inertia_kgm2 == j_refl and loaded.simulated_inertia_kgm2 == j_run
     # The peak sample splits into the rigid-body torque (logged minus J_run qdd) and J_refl qdd.
     p = loaded.peak_sample
-    assert abs(p.rigid_nm) == pytest.approx(40.0 * abs(p.accel_radps2) / QDD_AMP, rel=1e-6)
+    k = int(np.argmin(np.abs(ser.time - p.time_s)))
+    assert p.accel_radps2 == ser.step_accel[k]
+    assert p.rigid_nm == pytest.approx(-40.0 * np.sin(OMEGA * ser.time[k]), rel=1e-9)
     assert p.inertia_nm == pytest.approx(j_refl * p.accel_radps2)
     assert p.rigid_nm + p.inertia_nm == pytest.approx(
         math.copysign(loaded.peak_torque_nm, p.rigid_nm)
@@ -649,11 +654,10 @@ def test_a_role_loads_each_leg_with_its_own_simulated_rotor():
     role = D.role_requirements(legs)["hip"]
     assert role.simulated_inertia_kgm2 == 0.1  # the largest, a label only
     loaded = D.with_inertia(role, 0.03)
-    rigid_legs = [_sine(10.0 * (k + 1), f"{leg}_hip") for k, leg in enumerate(runs)]
-    rigid = D.with_inertia(D.role_requirements(rigid_legs)["hip"], 0.03)
-    assert loaded.peak_torque_nm == pytest.approx(40.0 + 0.03 * QDD_AMP, rel=1e-9)
-    assert loaded.peak_torque_nm == pytest.approx(rigid.peak_torque_nm, rel=1e-9)
-    assert loaded.rms_torque_nm == pytest.approx(rigid.rms_torque_nm, rel=1e-9)
+    # Each leg: its rigid torque plus 0.03 qdd, whatever rotor it simulated.
+    ser = legs[0].series
+    per_leg = [-10.0 * (k + 1) * np.sin(OMEGA * ser.time) + 0.03 * ser.step_accel for k in range(4)]
+    assert loaded.peak_torque_nm == pytest.approx(max(np.abs(x).max() for x in per_leg), rel=1e-9)
     assert dict(loaded.worst_case_from)["peak_torque_nm"] == "RR_hip"
     # 0.03 is off every leg's rotor by more than 20% of the larger (FR: 0.01 / 0.03 = 33%);
     # 0.11 is within 20% of RR's 0.1 only.
@@ -772,7 +776,8 @@ def test_malformed_simulated_rotor_inertia_is_named(tmp_path, rotor, expected):
 
 def test_real_run_with_a_rotor_key_corrects_by_the_difference(short_run, tmp_path):
     """The short run's files, relabelled as if its hips had simulated 0.05 kg m^2: the same
-    series then reads as tau_run, to which a 0.05 drive adds nothing and a 0.2 one 0.15 qdd."""
+    series then reads as tau_run, to which a 0.05 drive adds nothing and a 0.2 one 0.15 qdd,
+    with the acceleration the run applied (forward difference)."""
     import shutil
 
     run = tmp_path / "relabelled"
@@ -788,9 +793,10 @@ def test_real_run_with_a_rotor_key_corrects_by_the_difference(short_run, tmp_pat
     same = D.with_inertia(hip, 0.05)
     assert same.peak_torque_nm == pytest.approx(summary["joints"]["RL_hip"]["peak_Nm"], rel=1e-9)
     heavier = D.with_inertia(hip, 0.2)
-    assert heavier.peak_torque_nm == pytest.approx(
-        D.with_inertia(rigid["RL_hip"], 0.15).peak_torque_nm, rel=1e-12
-    )
+    ser = hip.series
+    total = ser.torque + 0.15 * ser.step_accel
+    assert heavier.peak_torque_nm == pytest.approx(np.abs(total).max(), rel=1e-12)
+    np.testing.assert_allclose(ser.step_accel[:-1], np.diff(ser.speed) / np.diff(ser.time))
     assert heavier.peak_torque_nm != pytest.approx(
         D.with_inertia(rigid["RL_hip"], 0.2).peak_torque_nm, rel=1e-3
     )
