@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from quadsim.config import from_mapping, read_toml, spec
+from quadsim.control.config import ControlConfig
 from quadsim.errors import ConfigError, ReachError
 from quadsim.kinematics import LegGeometry, inverse_kinematics
 from quadsim.params import LEGS
@@ -62,8 +63,9 @@ class PhaseOffsets:
 class Gait:
     """A periodic gait and its start-up.
 
-    The defaults are the paper's condition (``gaits/trot_paper.toml``); the walking default of
-    the scripts is ``gaits/trot.toml``, loaded with :func:`load_gait`.
+    The defaults are the paper's condition (``gaits/trot_paper.toml``, which drives it with
+    the servos, ``control.mode = 'servo'``); the walking default of the scripts is
+    ``gaits/trot.toml``, loaded with :func:`load_gait`.
     """
 
     name: str = "trot_paper"
@@ -98,6 +100,9 @@ class Gait:
     ramp_cycles: int = field(default=3, metadata=spec(0, 100))
     """Cycles over which the step length grows linearly from zero to ``step_length``: the
     robot starts from standing, not at full speed."""
+    control: ControlConfig = field(default_factory=ControlConfig)
+    """How the gait is driven (``[control]``): the model controller (default) or the position
+    servos, with the controller's settings."""
 
     @property
     def stance_time(self) -> float:

@@ -418,9 +418,67 @@ def scene_spec(proto: Prototype) -> mujoco.MjSpec:
     return spec
 
 
-def compile_scene(params: RobotParams | None = None) -> mujoco.MjModel:
-    """Compile robot + ground straight from parameters (no files written)."""
-    return scene_spec(build(params)).compile()
+ACTUATIONS: tuple[str, ...] = ("servo", "torque")
+"""How the joints are driven: 'servo' (position servos, ADAMS-style motion drivers) or
+'torque' (motors commanded in N m by a controller, quadsim.control)."""
+
+
+def torque_driven(spec: mujoco.MjSpec) -> mujoco.MjSpec:
+    """Turn a quadsim spec's position servos into torque motors, in place.
+
+    Each actuator becomes a ``motor`` (force = ctrl, gear 1) whose control and force ranges are
+    the servo's force range, i.e. the drive's torque limit (``servo.torque_limit``): a torque
+    the controller asks beyond it is clamped by MuJoCo and the ``jointactuatorfrc`` sensor
+    reports the torque applied. Each joint's armature is set back to its rotor share alone
+    (the ``quadsim_rotor_inertia`` numeric): the servo damping's numerical armature
+    (``SimOptions.consistent_damping``) has no place without a servo.
+
+    Args:
+      spec: A spec built by :func:`build` or read from ``models/scene.xml``.
+
+    Returns:
+      The same spec.
+
+    Raises:
+      ConfigError: The spec is not a quadsim robot (no rotor numeric or missing actuators).
+    """
+    rotor = None
+    for numeric in spec.numerics:
+        if numeric.name == ROTOR_NUMERIC:
+            rotor = list(numeric.data)
+    if rotor is None or len(rotor) != len(JOINTS):
+        raise ConfigError(f"spec has no {ROTOR_NUMERIC!r} numeric of {len(JOINTS)} values")
+    for k, name in enumerate(JOINTS):
+        act = spec.actuator(name)
+        if act is None:
+            raise ConfigError(f"spec has no actuator {name!r}; build it with quadsim")
+        limit = float(act.forcerange[1])
+        act.set_to_motor()
+        act.ctrlrange = [-limit, limit]
+        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        act.forcerange = [-limit, limit]
+        act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        spec.joint(name).armature = rotor[k]
+    return spec
+
+
+def compile_scene(params: RobotParams | None = None, actuation: str = "servo") -> mujoco.MjModel:
+    """Compile robot + ground straight from parameters (no files written).
+
+    Args:
+      params: Robot parameters (default: ``models/quadruped.toml``).
+      actuation: One of :data:`ACTUATIONS`.
+    """
+    _check_actuation(actuation)
+    spec = scene_spec(build(params))
+    return (torque_driven(spec) if actuation == "torque" else spec).compile()
+
+
+def _check_actuation(actuation: str) -> None:
+    if actuation not in ACTUATIONS:
+        raise ConfigError(
+            f"actuation = {actuation!r}; valid: {', '.join(repr(a) for a in ACTUATIONS)}"
+        )
 
 
 def set_consistent_damping(model: mujoco.MjModel) -> mujoco.MjModel:
@@ -520,9 +578,18 @@ def write_model(out_dir: str | Path = MODELS_DIR, params: RobotParams | None = N
     return written
 
 
-def load_scene(path: str | Path | None = None) -> mujoco.MjModel:
-    """Compile ``models/scene.xml`` (or another scene file) into an MjModel."""
+def load_scene(path: str | Path | None = None, actuation: str = "servo") -> mujoco.MjModel:
+    """Compile ``models/scene.xml`` (or another scene file) into an MjModel.
+
+    Args:
+      path: Scene file (default ``models/scene.xml``).
+      actuation: One of :data:`ACTUATIONS`; 'torque' edits the servos into motors with
+        :func:`torque_driven` before compiling.
+    """
+    _check_actuation(actuation)
     path = Path(path) if path is not None else MODELS_DIR / SCENE_FILE
     if not path.is_file():
         raise ConfigError(f"model file {path} does not exist; run scripts/build_model.py")
-    return mujoco.MjModel.from_xml_path(str(path))
+    if actuation == "servo":
+        return mujoco.MjModel.from_xml_path(str(path))
+    return torque_driven(mujoco.MjSpec.from_file(str(path))).compile()

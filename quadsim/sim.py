@@ -125,7 +125,7 @@ ARRAY_FIELDS = (
 
 
 @dataclass(frozen=True)
-class _Layout:
+class SensorLayout:
     """Where each quantity sits in the model's sensordata and qpos."""
 
     pos: np.ndarray
@@ -141,7 +141,9 @@ class _Layout:
     actuator: np.ndarray
 
     @classmethod
-    def of(cls, model: mujoco.MjModel) -> _Layout:
+    def of(cls, model: mujoco.MjModel) -> SensorLayout:
+        """The layout of a quadsim model's sensors and joints."""
+
         def sens(name: str) -> np.ndarray:
             try:
                 s = model.sensor(name)
@@ -167,6 +169,40 @@ class _Layout:
         )
 
 
+def record_buffers(time: np.ndarray) -> dict[str, np.ndarray]:
+    """Empty arrays of a whole record sampled at ``time``, by field name (``ARRAY_FIELDS``).
+
+    The record is allocated once and filled chunk by chunk; each chunk handed to ``on_chunk``
+    is a view, so memory stays at one copy of the run (issue #6: 60 s under 400 MB).
+    """
+    n = time.shape[0]
+    widths = {"foot_force": 4, "contact": 4, "stance": 4, "phase": 4, "trunk_quat": 4}
+    widths.update(dict.fromkeys(("trunk_pos", "trunk_linvel", "trunk_angvel"), 3))
+    out = {"time": time}
+    for name in ARRAY_FIELDS[1:]:
+        dtype = bool if name in ("contact", "stance") else float
+        out[name] = np.empty((n, widths.get(name, 12)), dtype=dtype)
+    return out
+
+
+def store_sensors(out: dict[str, np.ndarray], k0: int, s: np.ndarray, layout: SensorLayout) -> None:
+    """Write the measured fields of sensor rows ``s`` into records ``k0 ...`` of ``out``.
+
+    Sets q, qd, torque_sensor, foot_force, contact and the trunk's pose and twist; the
+    caller sets torque, the references, stance and phase.
+    """
+    k1 = k0 + s.shape[0]
+    out["torque_sensor"][k0:k1] = s[:, layout.torque]
+    out["q"][k0:k1] = s[:, layout.pos]
+    out["qd"][k0:k1] = s[:, layout.vel]
+    out["foot_force"][k0:k1] = s[:, layout.foot]
+    out["contact"][k0:k1] = s[:, layout.foot] > CONTACT_THRESHOLD
+    out["trunk_pos"][k0:k1] = s[:, layout.trunk_pos]
+    out["trunk_quat"][k0:k1] = s[:, layout.trunk_quat]
+    out["trunk_linvel"][k0:k1] = s[:, layout.trunk_linvel]
+    out["trunk_angvel"][k0:k1] = s[:, layout.trunk_angvel]
+
+
 def leg_geometries(model: mujoco.MjModel) -> dict[str, LegGeometry]:
     """Kinematic geometry of the four legs, read from the compiled model."""
     return {leg: LegGeometry.from_model(model, leg) for leg in LEGS}
@@ -183,7 +219,7 @@ def damping_scheme(model: mujoco.MjModel) -> str:
       ConfigError: The armature was set for another timestep than the model's (the timestep
         was changed after the model was built).
     """
-    layout = _Layout.of(model)
+    layout = SensorLayout.of(model)
     kv = -model.actuator_biasprm[layout.actuator, 2]
     armature = model.dof_armature[layout.joint_dof]
     numerical = armature - rotor_inertia(model)
@@ -219,7 +255,7 @@ def damping_scheme(model: mujoco.MjModel) -> str:
 
 def servo_controls(model: mujoco.MjModel, q_ref: np.ndarray, qd_ref: np.ndarray) -> np.ndarray:
     """Actuator controls that realise PD with velocity feed-forward, shape (N, nu)."""
-    layout = _Layout.of(model)
+    layout = SensorLayout.of(model)
     kp = model.actuator_gainprm[layout.actuator, 0]
     kv = -model.actuator_biasprm[layout.actuator, 2]
     ctrl = np.zeros((q_ref.shape[0], model.nu))
@@ -227,12 +263,12 @@ def servo_controls(model: mujoco.MjModel, q_ref: np.ndarray, qd_ref: np.ndarray)
     return ctrl
 
 
-def _check_chunk(
+def check_chunk(
     warned: list[tuple[str, int]],
     qpos: np.ndarray,
     qvel: np.ndarray,
     times: np.ndarray,
-    layout: _Layout,
+    layout: SensorLayout,
     min_trunk_height: float,
 ) -> None:
     """Raise SimulationError naming the first bad time and joint or body of a chunk."""
@@ -415,7 +451,7 @@ def run(
     # A reset would hide a divergence behind a fresh start; let it surface as NaN instead.
     model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
     dt = float(model.opt.timestep)
-    layout = _Layout.of(model)
+    layout = SensorLayout.of(model)
     geoms = leg_geometries(model)
     check_reach(gait, geoms)
     nstep = int(round(duration / dt))
@@ -444,27 +480,8 @@ def run(
     mujoco.mj_getState(model, data, state0, spec_full)
     nq, nv = model.nq, model.nv
     per_chunk = max(1, int(round(chunk_seconds / dt)))
-    # The record is allocated once and filled chunk by chunk; each chunk handed to on_chunk
-    # is a view, so memory stays at one copy of the run (issue #6: 60 s under 400 MB).
     keep_all = np.arange(0, nstep, record_every)
-    nkeep = keep_all.size
-    out = {
-        "time": time[keep_all],
-        "q": np.empty((nkeep, 12)),
-        "qd": np.empty((nkeep, 12)),
-        "torque": np.empty((nkeep, 12)),
-        "torque_sensor": np.empty((nkeep, 12)),
-        "q_ref": np.empty((nkeep, 12)),
-        "qd_ref": np.empty((nkeep, 12)),
-        "foot_force": np.empty((nkeep, 4)),
-        "contact": np.empty((nkeep, 4), dtype=bool),
-        "stance": np.empty((nkeep, 4), dtype=bool),
-        "phase": np.empty((nkeep, 4)),
-        "trunk_pos": np.empty((nkeep, 3)),
-        "trunk_quat": np.empty((nkeep, 4)),
-        "trunk_linvel": np.empty((nkeep, 3)),
-        "trunk_angvel": np.empty((nkeep, 3)),
-    }
+    out = record_buffers(time[keep_all])
     filled = 0
     bounds = [(k, min(nstep, k + per_chunk)) for k in range(0, nstep, per_chunk)]
 
@@ -496,7 +513,7 @@ def run(
             _, q_ref, qd_ff, stance, phase = prepared.pop(i)
             failure: SimulationError | None = None
             try:
-                _check_chunk(
+                check_chunk(
                     warned,
                     state[:, 1 : 1 + nq],
                     state[:, 1 + nq : 1 + nq + nv],
@@ -532,19 +549,11 @@ def run(
             free = np.abs(raw) < force_limit[None, :] * (1 - 1e-12)
             dv = (vel_next - vel)[rows]
             out["torque"][k0:k1] = raw - np.where(free, implicit_kv[None, :] * dv, 0.0)
-            out["torque_sensor"][k0:k1] = raw
-            out["q"][k0:k1] = s[:, layout.pos]
-            out["qd"][k0:k1] = s[:, layout.vel]
+            store_sensors(out, k0, s, layout)
             out["q_ref"][k0:k1] = q_ref[rows]
             out["qd_ref"][k0:k1] = qd_ff[rows]
-            out["foot_force"][k0:k1] = s[:, layout.foot]
-            out["contact"][k0:k1] = s[:, layout.foot] > CONTACT_THRESHOLD
             out["stance"][k0:k1] = stance[rows]
             out["phase"][k0:k1] = phase[rows]
-            out["trunk_pos"][k0:k1] = s[:, layout.trunk_pos]
-            out["trunk_quat"][k0:k1] = s[:, layout.trunk_quat]
-            out["trunk_linvel"][k0:k1] = s[:, layout.trunk_linvel]
-            out["trunk_angvel"][k0:k1] = s[:, layout.trunk_angvel]
             filled = k1
             if on_chunk is not None and (failure is None or k1 > k0):
                 chunk = Record(**{k: v[k0:k1] for k, v in out.items()}, timestep=dt, gait=gait)

@@ -7,6 +7,7 @@ import pytest
 
 from quadsim import gait as G
 from quadsim import kinematics as K
+from quadsim.control.config import ControlConfig
 from quadsim.errors import ConfigError, ReachError
 from quadsim.params import LEGS
 from quadsim.sim import leg_geometries
@@ -155,4 +156,8 @@ def test_overrides():
 
 
 def test_dataclass_defaults_are_the_paper_gait_file():
-    assert G.Gait() == G.load_gait("trot_paper")
+    # The paper's gait is driven by motion drivers (servos); a gait file without a [control]
+    # table gets the model controller.
+    paper = G.Gait(control=ControlConfig(mode="servo"))
+    assert paper == G.load_gait("trot_paper")
+    assert G.Gait().control.mode == "model"

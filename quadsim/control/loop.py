@@ -1,0 +1,237 @@
+"""The closed-loop simulation: a controller computes joint torques inside MuJoCo's step loop.
+
+Every ``n = round(1 / (rate * timestep))`` integration steps the loop calls ``mj_step1``
+(positions and velocities: kinematics, Jacobians, position sensors of the current state), asks
+the controller for torques, writes them as the motors' controls and finishes the step with
+``mj_step2``; the other n - 1 steps hold the torques. Sensors are copied after every step:
+sample k holds the sensors of the state before step k and the torque applied during it, the
+same alignment as :func:`quadsim.sim.run`.
+
+The torque in the record is the ``jointactuatorfrc`` sensor of a motor, i.e. exactly what the
+actuator applied after MuJoCo clamped it to the drive's limit: there is no servo damping to
+subtract. Runs are deterministic: the same inputs give the same numbers.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from collections.abc import Callable
+
+import mujoco
+import numpy as np
+
+from quadsim.control.interface import Controller
+from quadsim.errors import ConfigError, SimulationError
+from quadsim.gait import Gait
+from quadsim.model import rotor_inertia
+from quadsim.params import JOINTS
+from quadsim.sim import Record, SensorLayout, check_chunk, record_buffers, store_sensors
+
+
+def steps_per_tick(model: mujoco.MjModel, rate_hz: float) -> int:
+    """Integration steps per control tick for a requested rate.
+
+    Raises:
+      ConfigError: The rate is below 500 Hz or above the integration rate.
+    """
+    dt = float(model.opt.timestep)
+    if not 500.0 <= rate_hz <= 1.0 / dt * (1 + 1e-9):
+        raise ConfigError(
+            f"control rate = {rate_hz:g} Hz; valid range [500, {1.0 / dt:g}] Hz with "
+            f"timestep {dt:g} s"
+        )
+    n = max(1, int(round(1.0 / (rate_hz * dt))))
+    # The rounding may not drop the rate below the 500 Hz floor.
+    while n > 1 and 1.0 / (n * dt) < 500.0 * (1 - 1e-9):
+        n -= 1
+    return n
+
+
+def _check_torque_driven(model: mujoco.MjModel, layout: SensorLayout) -> None:
+    act = layout.actuator
+    motor = (
+        np.all(model.actuator_gainprm[act, 0] == 1.0)
+        and np.all(model.actuator_biasprm[act, :3] == 0.0)
+        and np.all(model.actuator_gear[act, 0] == 1.0)
+    )
+    if not motor:
+        raise ConfigError(
+            "closed-loop control needs torque-driven joints (motor actuators); load the scene "
+            "with quadsim.model.load_scene(actuation='torque') or compile_scene(..., "
+            "actuation='torque')"
+        )
+
+
+def run(
+    model: mujoco.MjModel,
+    controller: Controller,
+    gait: Gait,
+    duration: float,
+    *,
+    initial_qpos: np.ndarray | None = None,
+    record_every: int = 1,
+    chunk_seconds: float = 1.0,
+    on_chunk: Callable[[Record], None] | None = None,
+    check_fall: bool = True,
+    push: tuple[float, np.ndarray] | None = None,
+) -> Record:
+    """Simulate ``duration`` seconds with ``controller`` driving the joints.
+
+    Args:
+      model: A torque-driven quadsim scene (``load_scene(actuation='torque')``).
+      controller: Computes the joint torques (:class:`~quadsim.control.interface.Controller`).
+      gait: The gait the controller follows (stored in the record for the analysis).
+      duration: Simulated time [s].
+      initial_qpos: Initial generalised positions (default: the ``home`` keyframe).
+      record_every: Keep every k-th step (1: every step).
+      chunk_seconds: Simulated time between divergence checks and ``on_chunk`` calls [s].
+      on_chunk: Called with each chunk's record as soon as it is simulated.
+      check_fall: Stop when the trunk falls to the ground.
+      push: (time [s], impulse on the trunk, world frame (3,) [N s]): applied as a constant
+        force over the control tick that starts at that time.
+
+    Returns:
+      The whole record.
+
+    Raises:
+      ConfigError: Bad arguments (before anything runs).
+      SimulationError: The run diverged or fell; names the simulated time.
+    """
+    if not (isinstance(duration, int | float) and np.isfinite(duration) and duration > 0):
+        raise ConfigError(f"duration = {duration!r}; valid range (0, inf) s")
+    if not (isinstance(record_every, int) and record_every >= 1):
+        raise ConfigError(f"record_every = {record_every!r}; valid: an integer >= 1")
+    if not chunk_seconds > 0:
+        raise ConfigError(f"chunk_seconds = {chunk_seconds!r}; valid range (0, inf) s")
+    model = copy.copy(model)
+    model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
+    layout = SensorLayout.of(model)
+    _check_torque_driven(model, layout)
+    dt = float(model.opt.timestep)
+    sub = steps_per_tick(model, controller.rate_hz)
+    nstep = int(round(duration / dt))
+    # Whole ticks per chunk, so a chunk never ends inside a tick.
+    per_chunk = max(1, int(round(chunk_seconds / (sub * dt)))) * sub
+    time = np.arange(nstep) * dt
+    out = record_buffers(time[::record_every])
+    trunk_half = float(model.geom("trunk_collision").size[2])
+    min_height = trunk_half + 0.01 if check_fall else -np.inf
+
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
+    if initial_qpos is not None:
+        data.qpos[:] = initial_qpos
+    mujoco.mj_forward(model, data)
+    controller.reset(model, data)
+    act = layout.actuator
+    # The divergence check reads rows (trunk pos, quat, joints) built from the sensors.
+    checked = dataclasses.replace(layout, joint_qpos=np.arange(7, 19), joint_dof=np.arange(6, 18))
+    trunk = model.body("trunk").id
+    push_tick = None if push is None else int(round(push[0] / (sub * dt)))
+    push_force = None if push is None else np.asarray(push[1], dtype=float) / (sub * dt)
+
+    ntick = -(-per_chunk // sub)
+    sens = np.empty((per_chunk, model.nsensordata))
+    tick_stance = np.empty((ntick, 4), dtype=bool)
+    tick_phase = np.empty((ntick, 4))
+    tick_qref = np.empty((ntick, 12))
+    tick_qdref = np.empty((ntick, 12))
+    filled = 0
+    for start in range(0, nstep, per_chunk):
+        stop = min(nstep, start + per_chunk)
+        for w in data.warning:
+            w.number = 0
+        failure: SimulationError | None = None
+        k = start
+        tick = 0
+        try:
+            while k < stop:
+                mujoco.mj_step1(model, data)
+                tau = controller.compute(k * dt, data)
+                data.ctrl[act] = tau
+                if push_tick is not None and k // sub == push_tick:
+                    data.xfrc_applied[trunk, 0:3] = push_force
+                elif push_tick is not None and k // sub == push_tick + 1:
+                    data.xfrc_applied[trunk, 0:3] = 0.0
+                mujoco.mj_step2(model, data)
+                sens[k - start] = data.sensordata
+                tick_stance[tick] = controller.stance
+                tick_phase[tick] = controller.phase
+                tick_qref[tick] = controller.q_ref if controller.q_ref is not None else np.nan
+                tick_qdref[tick] = controller.qd_ref if controller.qd_ref is not None else np.nan
+                k += 1
+                for _ in range(min(sub - 1, stop - k)):
+                    mujoco.mj_step(model, data)
+                    sens[k - start] = data.sensordata
+                    k += 1
+                tick += 1
+                if not np.isfinite(data.qacc).all():
+                    break
+        except SimulationError as exc:  # the controller gave up (e.g. its QP failed)
+            failure = SimulationError(
+                f"the controller failed at t = {k * dt:.4f} s: {exc}", time_s=k * dt
+            )
+        n = k - start
+        s = sens[:n]
+        qpos_like = np.concatenate(
+            [s[:, layout.trunk_pos], s[:, layout.trunk_quat], s[:, layout.pos]], axis=1
+        )
+        qvel_like = np.concatenate(
+            [s[:, layout.trunk_linvel], s[:, layout.trunk_angvel], s[:, layout.vel]], axis=1
+        )
+        warned = [
+            (mujoco.mjtWarning(i).name, w.number) for i, w in enumerate(data.warning) if w.number
+        ]
+        if failure is None:
+            try:
+                check_chunk(
+                    warned,
+                    qpos_like,
+                    qvel_like,
+                    time[start : start + n],
+                    checked,
+                    min_height,
+                )
+                if n < stop - start or not np.isfinite(data.qacc).all():
+                    raise SimulationError(
+                        f"simulation diverged at t = {k * dt:.4f} s: non-finite accelerations",
+                        time_s=k * dt,
+                    )
+            except SimulationError as exc:
+                failure = exc
+        steps = np.arange(start, start + n)
+        rows = steps[steps % record_every == 0]
+        if failure is not None and failure.time_s is not None:
+            rows = rows[time[rows] < failure.time_s - 0.5 * dt]
+            rows = rows[np.isfinite(sens[rows - start]).all(axis=1)]
+        k0, k1 = filled, filled + rows.size
+        store_sensors(out, k0, sens[rows - start], layout)
+        out["torque"][k0:k1] = out["torque_sensor"][k0:k1]
+        ticks = (rows - start) // sub
+        out["stance"][k0:k1] = tick_stance[ticks]
+        out["phase"][k0:k1] = tick_phase[ticks]
+        q_ref, qd_ref = tick_qref[ticks], tick_qdref[ticks]
+        out["q_ref"][k0:k1] = np.where(np.isnan(q_ref), out["q"][k0:k1], q_ref)
+        out["qd_ref"][k0:k1] = np.where(np.isnan(qd_ref), out["qd"][k0:k1], qd_ref)
+        filled = k1
+        if on_chunk is not None and (failure is None or k1 > k0):
+            chunk = Record(**{f: v[k0:k1] for f, v in out.items()}, timestep=dt, gait=gait)
+            try:
+                on_chunk(chunk)
+            except Exception as exc:
+                if failure is not None:
+                    raise failure from exc
+                raise
+        if failure is not None:
+            raise failure
+    meta = {
+        "duration_s": nstep * dt,
+        "commanded_speed_mps": gait.speed,
+        "gait_start_s": gait.start_time,
+        "model": model.names[: model.names.index(b"\0")].decode() if model.names else "",
+        "record_every": record_every,
+        "control_rate_hz": 1.0 / (sub * dt),
+        "rotor_inertia_kgm2": dict(zip(JOINTS, rotor_inertia(model).tolist(), strict=True)),
+    }
+    return Record(**out, timestep=dt, gait=gait, meta=meta)

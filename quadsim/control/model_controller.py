@@ -1,0 +1,395 @@
+"""The model-based locomotion controller: balance QP in stance, eq. 9 plus PD in swing.
+
+Built the way MIT Cheetah 3's balance controller and its successors are (docs/control.md):
+
+- a gait clock (the gait file's period, duty factor and phase offsets) plans each leg's
+  lift-off and touchdown; measured contact overrides it: a foot that touches down early starts
+  its stance at once, one that is late keeps descending at ``touchdown_speed`` until it finds
+  the ground;
+- stance: a desired trunk wrench from PD feedback on trunk position, velocity, attitude and
+  angular velocity, plus gravity and the commanded acceleration, distributed over the feet in
+  stance by :class:`~quadsim.control.balance.ForceQP`; joint torques tau = -J^T f. Normal
+  forces ramp in over ``force_ramp`` after touchdown and out before lift-off;
+- swing: a path planned at lift-off to a Raibert foothold (neutral point + v T_st / 2 +
+  k (v - v_cmd)), followed with Cartesian PD plus the paper's eq. 9 as feed-forward
+  (:mod:`quadsim.control.swing`).
+
+State comes from the simulator (the trunk's pose and twist, joint angles and rates, foot
+touch sensors): estimation is outside this controller's scope.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from quadsim.control import swing
+from quadsim.control.balance import ForceQP
+from quadsim.control.command import SpeedCommand
+from quadsim.control.config import ControlConfig
+from quadsim.control.interface import Controller
+from quadsim.dynamics import LegDynamics
+from quadsim.errors import ConfigError
+from quadsim.gait import Gait, _smoothstep5
+from quadsim.kinematics import LegGeometry, inverse_kinematics
+from quadsim.params import GRAVITY, JOINTS, LEGS
+
+STANCE, SWING, SEEK = 0, 1, 2
+"""Leg states: supporting, flying along its planned path, searching for a late ground."""
+
+TOUCHDOWN_TOLERANCE = 0.02
+"""A foot this close above its planned foothold at the end of its flight is taken to be on the
+ground (its contact force builds up as the stance force ramps in) [m]."""
+
+_COLS = 15
+"""Columns of a swing table row: foot position (3), velocity (3), q (3), qd (3), tau (3)."""
+
+
+def _yaw_rotation(yaw: float) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def neutral_feet(gait: Gait, geoms: dict[str, LegGeometry]) -> np.ndarray:
+    """Each foot's neutral point in the trunk frame at the gait's stance height, (4, 3) [m].
+
+    The middle of the servo gait's stance stroke (``touchdown_x - step_length / 2`` ahead of
+    the hip axis, ``lateral_offset`` outward of the thigh plane), so both modes stand alike.
+    """
+    out = np.empty((4, 3))
+    x_mid = (gait.touchdown_x if gait.touchdown_x is not None else 0.0) - gait.step_length / 2
+    for i, leg in enumerate(LEGS):
+        g = geoms[leg]
+        side = math.copysign(1.0, g.offset) if g.offset != 0 else 1.0
+        out[i] = g.hip + np.array(
+            [x_mid, g.offset + side * gait.lateral_offset, -gait.stance_height]
+        )
+    return out
+
+
+def stand_pose(model: mujoco.MjModel, gait: Gait, foot_radius: float) -> np.ndarray:
+    """Generalised positions standing level, every foot at its neutral point on flat ground.
+
+    Args:
+      model: A quadsim scene.
+      gait: Gives the stance height and the neutral points.
+      foot_radius: Radius of the feet [m]: the foot centres stand this high.
+
+    Returns:
+      qpos, shape (nq,).
+
+    Raises:
+      ReachError: The stance height is out of the legs' reach.
+    """
+    geoms = {leg: LegGeometry.from_model(model, leg) for leg in LEGS}
+    feet = neutral_feet(gait, geoms)
+    qpos = model.key("home").qpos.copy()
+    # Trunk origin height that puts the foot centres at foot_radius.
+    qpos[2] = foot_radius - float(np.mean(feet[:, 2]))
+    for i, leg in enumerate(LEGS):
+        q = inverse_kinematics(geoms[leg], feet[i] - geoms[leg].hip, knee=gait.knee)
+        for k, role in enumerate(("abduction", "hip", "knee")):
+            qpos[model.joint(f"{leg}_{role}").qposadr[0]] = q[k]
+    return qpos
+
+
+class ModelController(Controller):
+    """Closed-loop torque control of a gait (the 'model' control mode)."""
+
+    def __init__(
+        self,
+        gait: Gait,
+        config: ControlConfig | None = None,
+        *,
+        gain_scale: float = 1.0,
+        command: SpeedCommand | None = None,
+    ) -> None:
+        """Set up the controller for ``gait``.
+
+        Args:
+          gait: Timing (period, duty factor, phase offsets), stance height, step height,
+            neutral footholds and knee direction.
+          config: Controller settings (default: the gait's ``[control]`` table).
+          gain_scale: Multiplies every feedback gain [-].
+          command: Forward speed profile (default: the gait's speed after its start-up).
+        """
+        super().__init__()
+        self.gait = gait
+        self.config = config if config is not None else gait.control
+        self.gains = self.config.gains.scaled(gain_scale)
+        self.command = command if command is not None else SpeedCommand.for_gait(gait)
+        self.rate_hz = self.config.rate_hz
+        self.flight = gait.swing_time - self.config.force_ramp
+        if self.flight <= 0.02:
+            raise ConfigError(
+                f"control.force_ramp = {self.config.force_ramp} s leaves a "
+                f"{self.flight * 1000:.0f} ms flight of the {gait.swing_time:g} s swing; valid "
+                f"range [0, {gait.swing_time - 0.02:g}) s for gait {gait.name!r}"
+            )
+
+    # -- setup ----------------------------------------------------------------------------
+
+    def reset(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        """Read the robot from the model and plan from the state in ``data``."""
+        gait, cfg, k = self.gait, self.config, self.gains
+        self.model = model
+        self.dt = 1.0 / self.rate_hz
+        self.trunk = model.body("trunk").id
+        self.sites = [model.site(f"{leg}_foot").id for leg in LEGS]
+        self.touch = np.array([model.sensor(f"{leg}_foot_force").adr[0] for leg in LEGS])
+        self.dof = np.array([model.joint(j).dofadr[0] for j in JOINTS])
+        self.qadr = np.array([model.joint(j).qposadr[0] for j in JOINTS])
+        self.limit = model.actuator_forcerange[[model.actuator(j).id for j in JOINTS], 1].copy()
+        self.geoms = {leg: LegGeometry.from_model(model, leg) for leg in LEGS}
+        self.dynamics = {leg: LegDynamics.from_model(model, leg) for leg in LEGS}
+        self.hips = np.array([self.geoms[leg].hip for leg in LEGS])
+        self.neutral = neutral_feet(gait, self.geoms)
+        self.foot_radius = float(model.geom(f"{LEGS[0]}_foot_collision").size[0])
+        self.mass = float(model.body_subtreemass[self.trunk])
+        self.inertia = self._composite_inertia(model, data)
+        self.z_ref = self.foot_radius - float(np.mean(self.neutral[:, 2]))
+        self.p_ref = np.array([data.qpos[0], data.qpos[1], self.z_ref])
+        self.v_ref = np.zeros(3)
+        mu = float(model.geom("floor").friction[0]) * cfg.friction_margin
+        self.qp = ForceQP(mu, cfg.force_min, cfg.force_max)
+        self.kp_p, self.kd_p = np.array(k.trunk_kp), np.array(k.trunk_kd)
+        self.kp_r, self.kd_r = np.array(k.attitude_kp), np.array(k.attitude_kd)
+        self.kp_s = np.tile(k.swing_kp, 4)
+        self.kd_s = np.tile(k.swing_kd, 4)
+        self.offsets = gait.phase_offsets.as_array()
+        # Per-leg schedule, in Python lists: read and written every tick one leg at a time.
+        t0, period, duty = gait.start_time, gait.period, gait.duty_factor
+        self.state = [STANCE] * 4
+        self.t_contact = [-1e9] * 4
+        self.t_lift = [t0 + ((duty - o) % 1.0) * period for o in self.offsets.tolist()]
+        self.t_lo = [0.0] * 4
+        self.t_seek = [0.0] * 4
+        self.table = np.zeros((4, swing.FEEDFORWARD_SAMPLES + 1, _COLS))
+        self.p1 = np.zeros((4, 3))
+        self.footholds = np.zeros((4, 3))
+        self.stance_half = (gait.stance_time + cfg.force_ramp) / 2
+        # Buffers of the tick.
+        nv = model.nv
+        self.jac = np.zeros((12, nv))
+        self._jac3 = [self.jac[3 * i : 3 * i + 3] for i in range(4)]
+        self.pf = np.zeros((4, 3))
+        self.force = np.zeros(12)
+        self.scale = np.ones(4)
+        self.stance_mask = np.ones(4, dtype=bool)
+        self.wrench = np.zeros(6)
+        self.q_ref = data.qpos[self.qadr].copy()
+        self.qd_ref = np.zeros(12)
+        self.stance = np.ones(4, dtype=bool)
+        self.weight = np.array([0.0, 0.0, self.mass * GRAVITY])
+
+    def _composite_inertia(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
+        """Inertia of the whole robot about its CoM in the trunk frame, at the initial pose."""
+        d = mujoco.MjData(model)
+        d.qpos[:] = data.qpos
+        d.qpos[3:7] = [1.0, 0.0, 0.0, 0.0]
+        mujoco.mj_forward(model, d)
+        com = d.subtree_com[self.trunk]
+        total = np.zeros((3, 3))
+        for b in range(1, model.nbody):
+            if model.body_rootid[b] != self.trunk:
+                continue
+            r = d.xmat[b].reshape(3, 3) @ mujoco_quat_mat(model.body_iquat[b])
+            inertia = r @ np.diag(model.body_inertia[b]) @ r.T
+            off = d.xipos[b] - com
+            total += inertia + model.body_mass[b] * (off @ off * np.eye(3) - np.outer(off, off))
+        return total
+
+    # -- the tick -------------------------------------------------------------------------
+
+    def compute(self, t: float, data: mujoco.MjData) -> np.ndarray:
+        """Joint torques for the next tick (see :class:`Controller`)."""
+        model = self.model
+        qpos, qvel = data.qpos, data.qvel
+        rot = data.xmat[self.trunk].reshape(3, 3)
+        pos, vel = qpos[0:3], qvel[0:3]
+        omega = rot @ qvel[3:6]
+        pf = self.pf
+        np.take(data.site_xpos, self.sites, axis=0, out=pf)
+        for i, site in enumerate(self.sites):
+            mujoco.mj_jacSite(model, data, self._jac3[i], None, site)
+        vf = self.jac @ qvel
+        v_cmd, a_cmd = self.command.at(t)
+        self._schedule(t, data.sensordata[self.touch].tolist(), rot, pos, vel, v_cmd)
+
+        # Stance: the wrench and its distribution.
+        p_ref, v_ref = self.p_ref, self.v_ref
+        lim = self.config.position_error_max
+        p_ref[0] = min(max(p_ref[0] + v_cmd * self.dt, pos[0] - lim), pos[0] + lim)
+        p_ref[1] = min(max(p_ref[1], pos[1] - lim), pos[1] + lim)
+        v_ref[0] = v_cmd
+        acc = self.kp_p * (p_ref - pos) + self.kd_p * (v_ref - vel)
+        acc[0] += a_cmd
+        w = self.wrench
+        w[0:3] = self.mass * acc + self.weight
+        # Attitude error of a level trunk heading along x: vee(R^T - R) / 2 (world frame).
+        err = np.array([rot[1, 2] - rot[2, 1], rot[2, 0] - rot[0, 2], rot[0, 1] - rot[1, 0]])
+        alpha = 0.5 * self.kp_r * err - self.kd_r * omega
+        w[3:6] = rot @ (self.inertia @ (rot.T @ alpha))
+        r = (pf - data.subtree_com[self.trunk]).ravel()
+        f = self.qp.solve(r, w, self.scale, self.stance_mask)
+
+        # Swing: planned path, its end moved to the current foothold, Cartesian PD, eq. 9
+        # feed-forward; all legs, then masked.
+        ref = self._swing_reference(t)
+        shift = self._footholds(rot, pos, vel, v_cmd, t) - self.p1
+        shift[:, 2] = 0.0
+        u = np.clip((t - np.array(self.t_lo)) / self.flight, 0.0, 1.0)
+        w_s, dw_s = _smoothstep5(u)
+        ref[:, 0:3] += w_s[:, None] * shift
+        ref[:, 3:6] += (dw_s / self.flight)[:, None] * shift
+        force = self.force
+        np.subtract(ref[:, 0:3].ravel(), pf.ravel(), out=force)
+        force *= self.kp_s
+        force += self.kd_s * (ref[:, 3:6].ravel() - vf)
+        stance3 = np.repeat(self.stance_mask, 3)
+        np.copyto(force, -f, where=stance3)
+        tau = (self.jac.T @ force)[self.dof]
+        tau += np.where(stance3, 0.0, ref[:, 12:15].ravel())
+        np.clip(tau, -self.limit, self.limit, out=self.tau)
+        # References for the record: the planned joint path in swing, the measured in stance.
+        q = qpos[self.qadr]
+        self.q_ref = np.where(stance3, q, ref[:, 6:9].ravel())
+        self.qd_ref = np.where(stance3, qvel[self.dof], ref[:, 9:12].ravel())
+        return self.tau
+
+    def _schedule(
+        self,
+        t: float,
+        touch: list[float],
+        rot: np.ndarray,
+        pos: np.ndarray,
+        vel: np.ndarray,
+        v_cmd: float,
+    ) -> None:
+        """Advance each leg's state; plan a swing at each lift-off."""
+        cfg, gait = self.config, self.gait
+        state, ramp = self.state, cfg.force_ramp
+        lifting = []
+        for i in range(4):
+            s = state[i]
+            if s == STANCE:
+                if t >= self.t_lift[i]:
+                    state[i] = SWING
+                    self.t_lo[i] = t
+                    self.t_lift[i] += gait.period
+                    lifting.append(i)
+            else:
+                u = (t - self.t_lo[i]) / self.flight
+                if touch[i] > cfg.contact_force and u > 0.5:
+                    state[i] = STANCE  # on time or early: the ground is where it was felt
+                    self.t_contact[i] = t
+                elif s == SWING and u >= 1.0:
+                    if self.pf[i, 2] - self.p1[i, 2] < TOUCHDOWN_TOLERANCE:
+                        # At the foothold: the force ramp presses the foot onto the ground.
+                        state[i] = STANCE
+                        self.t_contact[i] = t
+                    else:  # late: the ground is lower than planned
+                        state[i] = SEEK
+                        self.t_seek[i] = t
+            stance = state[i] == STANCE
+            self.stance_mask[i] = stance
+            if stance and ramp > 0:
+                self.scale[i] = max(
+                    0.0, min(1.0, (t - self.t_contact[i]) / ramp, (self.t_lift[i] - t) / ramp)
+                )
+            else:
+                self.scale[i] = 1.0
+        if lifting:
+            self._plan(lifting, t, rot, pos, vel, v_cmd)
+        self.stance[:] = self.stance_mask
+        if t >= gait.start_time:
+            self.phase[:] = ((t - gait.start_time) / gait.period + self.offsets) % 1.0
+
+    def _footholds(
+        self, rot: np.ndarray, pos: np.ndarray, vel: np.ndarray, v_cmd: float, t: float
+    ) -> np.ndarray:
+        """Raibert footholds of the four legs for flights ending at ``t_lo + flight``, (4, 3).
+
+        The neutral point (the hip's stance point at the current yaw) carried by the measured
+        velocity to the touchdown and half the coming stance, plus k (v - v_cmd): a foot
+        landing further along a faster motion decelerates it (Raibert; MIT Cheetah and
+        unitree_guide use the same form).
+        """
+        yaw = math.atan2(rot[1, 0], rot[0, 0])
+        c, s = math.cos(yaw), math.sin(yaw)
+        n = self.neutral
+        remaining = np.maximum(np.array(self.t_lo) + self.flight - t, 0.0)
+        lead = remaining + self.stance_half
+        k = self.gains.foothold_k
+        lim = self.config.foothold_max
+        out = self.footholds
+        for a, (vi, ci) in enumerate(((vel[0], v_cmd * c), (vel[1], v_cmd * s))):
+            rotated = (c * n[:, 0] - s * n[:, 1]) if a == 0 else (s * n[:, 0] + c * n[:, 1])
+            step = np.clip(vi * lead + k * (vi - ci), -lim - vi * remaining, lim + vi * remaining)
+            out[:, a] = pos[a] + rotated + step
+        out[:, 2] = self.foot_radius  # flat ground
+        return out
+
+    def _plan(
+        self,
+        legs: list[int],
+        t: float,
+        rot: np.ndarray,
+        pos: np.ndarray,
+        vel: np.ndarray,
+        v_cmd: float,
+    ) -> None:
+        """Footholds and eq. 9 tables of the legs lifting off at ``t``."""
+        gait, cfg = self.gait, self.config
+        yaw = math.atan2(rot[1, 0], rot[0, 0])
+        rz = _yaw_rotation(yaw)
+        v_cmd_w = rz @ np.array([v_cmd, 0.0, 0.0])
+        footholds = self._footholds(rot, pos, vel, v_cmd, t)
+        n = swing.FEEDFORWARD_SAMPLES
+        u = np.linspace(0.0, 1.0, n + 1)
+        times = u * self.flight
+        # The trunk as the plan expects it: level, at its reference height, at the command.
+        trunk = np.array([pos[0], pos[1], self.z_ref]) + np.outer(times, v_cmd_w)
+        for i in legs:
+            p1 = footholds[i].copy()
+            p0 = self.pf[i].copy()
+            self.p1[i] = p1
+            apex = max(p0[2], p1[2]) + gait.step_height
+            path, path_v = swing.swing_path(
+                p0[None], p1[None], np.array([apex]), self.flight, cfg.touchdown_speed, u
+            )
+            hip_targets = (path - trunk) @ rz - self.hips[i]
+            leg = LEGS[i]
+            q, qd, tau = swing.joint_plan(
+                self.geoms[leg], self.dynamics[leg], hip_targets, self.flight / n, gait.knee
+            )
+            tab = self.table[i]
+            tab[:, 0:3], tab[:, 3:6] = path, path_v
+            tab[:, 6:9], tab[:, 9:12], tab[:, 12:15] = q, qd, tau
+
+    def _swing_reference(self, t: float) -> np.ndarray:
+        """Interpolated table row of every leg at ``t``, shape (4, 15)."""
+        n = swing.FEEDFORWARD_SAMPLES
+        u = (t - np.array(self.t_lo)) / self.flight
+        x = np.clip(u, 0.0, 1.0) * n
+        i0 = np.minimum(x.astype(int), n - 1)
+        a = (x - i0)[:, None]
+        legs = np.arange(4)
+        lo, hi = self.table[legs, i0], self.table[legs, i0 + 1]
+        ref = lo + a * (hi - lo)
+        for i in range(4):
+            if self.state[i] == SEEK:
+                # Late touchdown: keep descending below the planned foothold.
+                ref[i, 0:3] = self.p1[i]
+                ref[i, 2] -= self.config.touchdown_speed * (t - self.t_seek[i])
+                ref[i, 3:6] = (0.0, 0.0, -self.config.touchdown_speed)
+        return ref
+
+
+def mujoco_quat_mat(quat: np.ndarray) -> np.ndarray:
+    """3x3 rotation matrix of a MuJoCo (w, x, y, z) quaternion."""
+    out = np.empty(9)
+    mujoco.mju_quat2Mat(out, np.asarray(quat, dtype=float))
+    return out.reshape(3, 3)
