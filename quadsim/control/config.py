@@ -44,9 +44,10 @@ class ControlGains:
     """Cartesian stiffness of a swinging foot about its planned path (x, y, z) [N/m]."""
     swing_kd: tuple[float, ...] = field(default=(40.0, 40.0, 40.0), metadata=_TRIPLE)
     """Cartesian damping of a swinging foot (x, y, z) [N s/m]."""
-    foothold_k: float = field(default=0.03, metadata=spec(0.0, 1.0))
+    foothold_k: float = field(default=0.15, metadata=spec(0.0, 1.0))
     """Raibert velocity feedback of the foothold: the foot lands this much further per unit of
-    speed error, (v - v_cmd) [s], i.e. [m per m/s]."""
+    speed error, (v - v_cmd) [s], i.e. [m per m/s]; about 1 / sqrt(g / h) = 0.19 s, the
+    capture-point offset of a 0.43 m pendulum, less for the stance forces' own speed loop."""
 
     def scaled(self, k: float) -> ControlGains:
         """Every gain multiplied by ``k`` (a gain-sensitivity study)."""
@@ -93,3 +94,8 @@ class ControlConfig:
     back to where it would have been, only its speed is regulated."""
     foothold_max: float = field(default=0.12, metadata=spec(0.0, 1.0))
     """Largest horizontal foothold correction from the neutral point [m]."""
+    sway: float = field(default=0.0, metadata=spec(0.0, 0.2))
+    """Body sway per swinging leg [m]: the trunk's reference moves this far away from each
+    leg around the middle of its swing (a raised cosine over the gait cycle), so a walk keeps
+    its centre of mass over the feet that stay down. Legs swinging together on opposite sides
+    cancel: a trot does not sway whatever the value."""

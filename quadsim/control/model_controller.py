@@ -183,6 +183,11 @@ class ModelController(Controller):
         self.qd_ref = np.zeros(12)
         self.stance = np.ones(4, dtype=bool)
         self.weight = np.array([0.0, 0.0, self.mass * GRAVITY])
+        self.signs = np.array(
+            [[1.0 if leg[0] == "F" else -1.0, 1.0 if leg[1] == "L" else -1.0] for leg in LEGS]
+        )
+        self.mid_swing = (1.0 + gait.duty_factor) / 2
+        self._sway_p, self._sway_v, self._sway_a = np.zeros(3), np.zeros(3), np.zeros(3)
 
     def _composite_inertia(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
         """Inertia of the whole robot about its CoM in the trunk frame, at the initial pose."""
@@ -224,8 +229,9 @@ class ModelController(Controller):
         p_ref[0] = min(max(p_ref[0] + v_cmd * self.dt, pos[0] - lim), pos[0] + lim)
         p_ref[1] = min(max(p_ref[1], pos[1] - lim), pos[1] + lim)
         v_ref[0] = v_cmd
-        acc = self.kp_p * (p_ref - pos) + self.kd_p * (v_ref - vel)
+        acc = self.kp_p * (p_ref + self._sway_p - pos) + self.kd_p * (v_ref + self._sway_v - vel)
         acc[0] += a_cmd
+        acc += self._sway_a
         w = self.wrench
         w[0:3] = self.mass * acc + self.weight
         # Attitude error of a level trunk heading along x: vee(R^T - R) / 2 (world frame).
@@ -306,16 +312,38 @@ class ModelController(Controller):
         self.stance[:] = self.stance_mask
         if t >= gait.start_time:
             self.phase[:] = ((t - gait.start_time) / gait.period + self.offsets) % 1.0
+            if self.config.sway > 0:
+                self._sway(rot)
+
+    def _sway(self, rot: np.ndarray) -> None:
+        """Trunk reference offset, velocity and acceleration of the body sway (world frame).
+
+        Leg i contributes -sway * (fore-aft sign, side sign) * w(phase), w = (1 + cos 2 pi
+        (phase - mid-swing)) / 2; the derivatives are analytic, fed forward like the command.
+        """
+        omega = 2 * math.pi / self.gait.period
+        angle = 2 * math.pi * (self.phase - self.mid_swing)
+        w = 0.5 * (1 + np.cos(angle))
+        dw = -0.5 * omega * np.sin(angle)
+        ddw = -0.5 * omega**2 * np.cos(angle)
+        yaw = math.atan2(rot[1, 0], rot[0, 0])
+        c, s = math.cos(yaw), math.sin(yaw)
+        for out, k in ((self._sway_p, w), (self._sway_v, dw), (self._sway_a, ddw)):
+            x = -self.config.sway * float(self.signs[:, 0] @ k)
+            y = -self.config.sway * float(self.signs[:, 1] @ k)
+            out[0], out[1] = c * x - s * y, s * x + c * y
 
     def _footholds(
         self, rot: np.ndarray, pos: np.ndarray, vel: np.ndarray, v_cmd: float, t: float
     ) -> np.ndarray:
-        """Raibert footholds of the four legs for flights ending at ``t_lo + flight``, (4, 3).
+        """Footholds of the four legs for flights ending at ``t_lo + flight``, shape (4, 3).
 
-        The neutral point (the hip's stance point at the current yaw) carried by the measured
-        velocity to the touchdown and half the coming stance, plus k (v - v_cmd): a foot
-        landing further along a faster motion decelerates it (Raibert; MIT Cheetah and
-        unitree_guide use the same form).
+        The neutral point (the hip's stance point at the current yaw) carried by the
+        commanded velocity to the touchdown and half the coming stance, plus the Raibert
+        feedback k (v - v_cmd): a foot landing further along a motion faster than commanded
+        decelerates it. The commanded, not the measured, velocity carries the neutral point:
+        a walk's or a pace's sway makes the measured one swing by +-0.3 m/s, which over a
+        0.7 s lead would spread the feet by 0.2 m (docs/control.md).
         """
         yaw = math.atan2(rot[1, 0], rot[0, 0])
         c, s = math.cos(yaw), math.sin(yaw)
@@ -327,7 +355,7 @@ class ModelController(Controller):
         out = self.footholds
         for a, (vi, ci) in enumerate(((vel[0], v_cmd * c), (vel[1], v_cmd * s))):
             rotated = (c * n[:, 0] - s * n[:, 1]) if a == 0 else (s * n[:, 0] + c * n[:, 1])
-            step = np.clip(vi * lead + k * (vi - ci), -lim - vi * remaining, lim + vi * remaining)
+            step = ci * lead + np.clip(k * (vi - ci), -lim, lim)
             out[:, a] = pos[a] + rotated + step
         out[:, 2] = self.foot_radius  # flat ground
         return out
