@@ -29,11 +29,11 @@ _TRIPLE = spec(0.0, 1e6, length=3)
 class ControlGains:
     """Feedback gains of the model controller (trunk in the world frame, x forward, z up)."""
 
-    trunk_kp: tuple[float, ...] = field(default=(30.0, 30.0, 400.0), metadata=_TRIPLE)
+    trunk_kp: tuple[float, ...] = field(default=(20.0, 10.0, 400.0), metadata=_TRIPLE)
     """Trunk position gains per unit mass (x, y, z) [1/s^2]: z is 20 rad/s (3.2 Hz). x and y
     are weak: the horizontal motion is speed-controlled, the position term only removes drift
     (its error is clamped to ``ControlConfig.position_error_max``)."""
-    trunk_kd: tuple[float, ...] = field(default=(12.0, 12.0, 32.0), metadata=_TRIPLE)
+    trunk_kd: tuple[float, ...] = field(default=(4.0, 4.0, 32.0), metadata=_TRIPLE)
     """Trunk velocity gains per unit mass (x, y, z) [1/s]: z damping ratio 0.8."""
     attitude_kp: tuple[float, ...] = field(default=(400.0, 400.0, 100.0), metadata=_TRIPLE)
     """Trunk attitude gains per unit inertia (roll, pitch, yaw) [1/s^2]: 20 rad/s in roll and

@@ -43,8 +43,10 @@ TOUCHDOWN_TOLERANCE = 0.02
 """A foot this close above its planned foothold at the end of its flight is taken to be on the
 ground (its contact force builds up as the stance force ramps in) [m]."""
 
-_COLS = 15
-"""Columns of a swing table row: foot position (3), velocity (3), q (3), qd (3), tau (3)."""
+_COLS = 21
+"""Columns of a swing table row: foot position (3), velocity (3), q (3), qd (3), tau (3), and
+the leg's centre of mass relative to the trunk, position in the hip frame (3) and acceleration
+in the world frame (3)."""
 
 
 def _yaw_rotation(yaw: float) -> np.ndarray:
@@ -148,6 +150,9 @@ class ModelController(Controller):
         self.neutral = neutral_feet(gait, self.geoms)
         self.foot_radius = float(model.geom(f"{LEGS[0]}_foot_collision").size[0])
         self.mass = float(model.body_subtreemass[self.trunk])
+        self.leg_mass = float(self.dynamics[LEGS[0]].links.mass.sum())
+        self.v_avg = np.zeros(3)
+        self.v_alpha = 1.0 - math.exp(-self.dt / (gait.period / 2))
         self.inertia = self._composite_inertia(model, data)
         self.z_ref = self.foot_radius - float(np.mean(self.neutral[:, 2]))
         self.p_ref = np.array([data.qpos[0], data.qpos[1], self.z_ref])
@@ -221,6 +226,10 @@ class ModelController(Controller):
             mujoco.mj_jacSite(model, data, self._jac3[i], None, site)
         vf = self.jac @ qvel
         v_cmd, a_cmd = self.command.at(t)
+        # The footholds' speed feedback reads the trunk velocity averaged over about half a
+        # cycle: within a stride it swings periodically, and its value at a given phase
+        # would bias every foothold by k times that swing (a gain-dependent stance).
+        self.v_avg += self.v_alpha * (vel - self.v_avg)
         self._schedule(t, data.sensordata[self.touch].tolist(), rot, pos, vel, v_cmd)
 
         # Stance: the wrench and its distribution.
@@ -238,13 +247,22 @@ class ModelController(Controller):
         err = np.array([rot[1, 2] - rot[2, 1], rot[2, 0] - rot[0, 2], rot[0, 1] - rot[1, 0]])
         alpha = 0.5 * self.kp_r * err - self.kd_r * omega
         w[3:6] = rot @ (self.inertia @ (rot.T @ alpha))
-        r = (pf - data.subtree_com[self.trunk]).ravel()
+        com = data.subtree_com[self.trunk]
+        ref = self._swing_reference(t)
+        # The swinging legs' own acceleration relative to the trunk (a 2.7 kg leg is a
+        # ninth of the robot): the stance feet push for it, and for its moment about the CoM.
+        swinging = ~self.stance_mask
+        if swinging.any():
+            push = self.leg_mass * ref[swinging, 18:21]
+            arm = (ref[swinging, 15:18] + self.hips[swinging]) @ rot.T + pos - com
+            w[0:3] += push.sum(axis=0)
+            w[3:6] += np.cross(arm, push).sum(axis=0)
+        r = (pf - com).ravel()
         f = self.qp.solve(r, w, self.scale, self.stance_mask)
 
         # Swing: planned path, its end moved to the current foothold, Cartesian PD, eq. 9
         # feed-forward; all legs, then masked.
-        ref = self._swing_reference(t)
-        shift = self._footholds(rot, pos, vel, v_cmd, t) - self.p1
+        shift = self._footholds(rot, pos, self.v_avg, v_cmd, t) - self.p1
         shift[:, 2] = 0.0
         u = np.clip((t - np.array(self.t_lo)) / self.flight, 0.0, 1.0)
         w_s, dw_s = _smoothstep5(u)
@@ -374,7 +392,7 @@ class ModelController(Controller):
         yaw = math.atan2(rot[1, 0], rot[0, 0])
         rz = _yaw_rotation(yaw)
         v_cmd_w = rz @ np.array([v_cmd, 0.0, 0.0])
-        footholds = self._footholds(rot, pos, vel, v_cmd, t)
+        footholds = self._footholds(rot, pos, self.v_avg, v_cmd, t)
         n = swing.FEEDFORWARD_SAMPLES
         u = np.linspace(0.0, 1.0, n + 1)
         times = u * self.flight
@@ -396,6 +414,13 @@ class ModelController(Controller):
             tab = self.table[i]
             tab[:, 0:3], tab[:, 3:6] = path, path_v
             tab[:, 6:9], tab[:, 9:12], tab[:, 12:15] = q, qd, tau
+            # The leg's CoM (eq. 8's r_0,i weighted by the link masses) and its acceleration
+            # relative to the trunk: what the stance feet must push for the swing (below).
+            dyn = self.dynamics[leg]
+            com = np.einsum("i,nia->na", dyn.links.mass, dyn.com_positions(q)) / self.leg_mass
+            dt = self.flight / n
+            acc = np.gradient(np.gradient(com, dt, axis=0), dt, axis=0)
+            tab[:, 15:18], tab[:, 18:21] = com, acc @ rz.T
 
     def _swing_reference(self, t: float) -> np.ndarray:
         """Interpolated table row of every leg at ``t``, shape (4, 15)."""
