@@ -98,6 +98,12 @@ def mechanical_power(rec: Record) -> np.ndarray:
     return rec.torque * rec.qd
 
 
+TRACKING_WARNING_DEG = 1.0
+"""Joint tracking error (RMS over the steady window) above which a run warns [deg]. Under the
+model controller the references are those of the swinging legs only (stance legs are force-
+controlled and have none)."""
+
+
 def summary(rec: Record, mass: float) -> dict:
     """The figures ``summary.json`` holds (see scripts/run_trot.py)."""
     w = gait_window(rec)
@@ -112,9 +118,9 @@ def summary(rec: Record, mass: float) -> dict:
             f"mean speed {speed:.3f} m/s is not within 10% of the commanded "
             f"{rec.gait.speed:.3f} m/s: the gait slips or stumbles"
         )
-    if track.max() > 1.0:
+    if track.max() > TRACKING_WARNING_DEG:
         warnings.append(
-            f"servo tracking error up to {track.max():.2f} deg RMS "
+            f"joint tracking error up to {track.max():.2f} deg RMS "
             f"({JOINTS[int(track.argmax())]}): the joints do not follow the gait"
         )
     tilt = max(np.degrees(np.abs(roll[w]).max()), np.degrees(np.abs(pitch[w]).max()))
@@ -123,6 +129,10 @@ def summary(rec: Record, mass: float) -> dict:
     return {
         "warnings": warnings,
         "gait": rec.gait.name,
+        "control_mode": rec.meta.get("control_mode", "servo"),
+        "gain_scale": rec.meta.get("gain_scale", 1.0),
+        # The model controller's rate; the servos act at every integration step.
+        "control_rate_hz": rec.meta.get("control_rate_hz", 1.0 / rec.timestep),
         "duration_s": rec.meta.get("duration_s", float(rec.time[-1] + rec.timestep)),
         "timestep_s": rec.timestep,
         "record_every": rec.meta.get("record_every", 1),

@@ -19,10 +19,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import mujoco
+import numpy as np
 
-from quadsim import analysis, contact, mcap_log, sim
+from quadsim import analysis, contact, locomotion, mcap_log, sim
 from quadsim import gait as gait_mod
-from quadsim import model as model_mod
 from quadsim.errors import ConfigError, ReachError
 from quadsim.params import DEFAULT_PARAMS_PATH, RobotParams, load_params
 
@@ -124,14 +124,19 @@ class _Progress:
             print(file=sys.stderr)
 
 
-def load_model(params_path: Path | None) -> tuple[mujoco.MjModel, RobotParams]:
-    """The committed scene for the default parameters; otherwise one compiled from the file."""
+def load_model(params_path: Path | None, mode: str = "servo") -> tuple[mujoco.MjModel, RobotParams]:
+    """The committed scene for the default parameters; otherwise one compiled from the file.
+
+    Args:
+      params_path: Robot parameter file, or None for ``models/quadruped.toml``.
+      mode: Control mode ('servo' or 'model'): which actuators the scene has.
+    """
     if params_path is None or Path(params_path).resolve() == DEFAULT_PARAMS_PATH.resolve():
-        return model_mod.load_scene(), load_params()
+        return locomotion.scene(None, mode, committed=True), load_params()
     params = load_params(params_path)
     try:
         check_params_files(params)
-        return model_mod.compile_scene(params), params
+        return locomotion.scene(params, mode, committed=False), params
     except ConfigError as exc:
         raise ConfigError(f"{params_path}: {exc}") from None
     except ValueError as exc:  # MuJoCo's compiler rejects the model these parameters describe
@@ -313,8 +318,15 @@ def run(
     record_every: int = 1,
     progress: bool = True,
     on_chunk: Callable[[sim.Record], None] | None = None,
+    control: str | None = None,
+    gain_scale: float = 1.0,
+    push: tuple[float, np.ndarray] | None = None,
 ) -> RunResult:
     """Simulate ``gait`` for ``duration`` seconds and write the logs into ``out_dir``.
+
+    ``control`` overrides the gait's control mode ('model' or 'servo'); ``gain_scale``
+    multiplies every feedback gain of the active controller; ``push`` is (time [s], impulse
+    on the trunk (3,) [N s]), model mode only.
 
     Raises:
       ConfigError / ReachError: Bad input, before anything runs or is written.
@@ -324,8 +336,21 @@ def run(
         raise ConfigError(f"duration = {duration!r}; valid range (0, inf) s")
     wall: dict[str, float] = {}
     t0 = time.perf_counter()
-    model, params = load_model(params_path)
+    mode = locomotion.check_mode(control if control is not None else gait.control.mode)
+    locomotion.check_gain_scale(gain_scale)
+    if push is not None:
+        if mode != "model":
+            raise ConfigError("--push needs the model controller (--control model)")
+        if not (math.isfinite(push[0]) and 0.0 <= push[0] < duration):
+            raise ConfigError(f"--push time = {push[0]!r} s; valid range [0, {duration:g}) s")
+        if not np.all(np.isfinite(push[1])) or np.abs(push[1]).max() > 1000.0:
+            raise ConfigError(f"--push impulse = {push[1].tolist()} N s; valid range [-1000, 1000]")
+    model, params = load_model(params_path, mode)
     check_run(gait, duration, record_every, float(model.opt.timestep))
+    if mode == "model":
+        from quadsim.control import loop
+
+        loop.steps_per_tick(model, gait.control.rate_hz)
     try:
         gait_mod.check_reach(gait, sim.leg_geometries(model))
     except ReachError as exc:
@@ -364,13 +389,16 @@ def run(
 
     t_sim = time.perf_counter()
     try:
-        record = sim.run(
+        record = locomotion.run_gait(
             model,
             gait,
             duration,
+            params,
+            mode=mode,
+            gain_scale=gain_scale,
+            push=push,
             record_every=record_every,
             on_chunk=chunk_done,
-            max_speed=params.servo.max_speed,
         )
         wall["simulate"] = time.perf_counter() - t_sim
         t = time.perf_counter()

@@ -10,7 +10,10 @@ import math
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from quadsim.cli import ArgumentParser, run_main
+from quadsim.control.config import GAIN_SCALE_RANGE, MODES
 from quadsim.errors import ConfigError
 from quadsim.gait import load_gait
 from quadsim.runner import format_table, run
@@ -42,15 +45,45 @@ def _parser() -> ArgumentParser:
     p.add_argument("--no-rerun", action="store_true", help="do not write the .rrd file")
     p.add_argument("--spawn", action="store_true", help="also stream to a live Rerun viewer")
     p.add_argument("--overwrite", action="store_true", help="replace another run's files in --out")
+    p.add_argument(
+        "--control",
+        choices=MODES,
+        help="control mode: 'model' (closed-loop torque controller) or 'servo' (position "
+        "servos on the gait's setpoints); default: the gait file's [control] mode",
+    )
+    p.add_argument(
+        "--gain-scale",
+        type=float,
+        default=1.0,
+        help=f"multiply every feedback gain of the active controller "
+        f"[{GAIN_SCALE_RANGE[0]:g}, {GAIN_SCALE_RANGE[1]:g}] (1)",
+    )
+    p.add_argument(
+        "--push",
+        metavar="T:FY",
+        help="lateral impulse FY [N s] on the trunk at time T [s] (model control), e.g. 6:15",
+    )
     p.add_argument("--quiet", action="store_true", help="no table, no progress bar")
     return p
+
+
+def _push(text: str | None) -> tuple[float, np.ndarray] | None:
+    if text is None:
+        return None
+    try:
+        t, fy = (float(x) for x in text.split(":"))
+    except ValueError:
+        raise ConfigError(
+            f"--push {text!r}: expected T:FY, e.g. 6:15 (time [s]:impulse [N s])"
+        ) from None
+    return t, np.array([0.0, fy, 0.0])
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = _parser()
 
     def job(args: argparse.Namespace) -> int:
-        for flag in ("duration", "speed", "step_length", "period", "step_height"):
+        for flag in ("duration", "speed", "step_length", "period", "step_height", "gain_scale"):
             value = getattr(args, flag)
             if value is not None and not math.isfinite(value):
                 raise ConfigError(f"--{flag.replace('_', '-')} = {value}; must be finite")
@@ -64,6 +97,7 @@ def main(argv: list[str] | None = None) -> int:
             period=args.period,
             step_height=args.step_height,
         )
+        push = _push(args.push)
         result = run(
             gait,
             args.duration,
@@ -77,6 +111,9 @@ def main(argv: list[str] | None = None) -> int:
             reusable=args.out == DEFAULT_OUT,
             record_every=args.record_every,
             progress=not args.quiet,
+            control=args.control,
+            gain_scale=args.gain_scale,
+            push=push,
         )
         if not args.quiet:
             print(format_table(result.summary))

@@ -26,12 +26,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=GOLDEN)
 
     def job(args: argparse.Namespace) -> int:
-        from quadsim import analysis, gait, model, sim
+        from quadsim import analysis, gait, locomotion, model
+        from quadsim.params import load_params
 
-        rec = sim.run(model.load_scene(), gait.load_gait("trot"), DURATION)
+        g = gait.load_gait("trot")
+        scene = model.load_scene(actuation=locomotion.ACTUATION[g.control.mode])
+        rec = locomotion.run_gait(scene, g, DURATION, load_params())
         doc = {
             "about": "Golden torque envelope of the default trot (gaits/trot.toml, "
-            f"{DURATION:g} s, steady window). Regenerate: python scripts/update_envelope.py",
+            f"{DURATION:g} s, steady window, {g.control.mode} control). Regenerate: "
+            "python scripts/update_envelope.py",
             "duration_s": DURATION,
             "joints": analysis.envelope(rec),
         }

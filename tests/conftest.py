@@ -26,8 +26,22 @@ def prototype(params):
 
 
 @pytest.fixture(scope="session")
-def trot_record(scene):
-    """8 s of the default trot, recorded every step (shared by the walking tests)."""
+def torque_scene() -> mujoco.MjModel:
+    """models/scene.xml with its servos turned into torque motors (model control)."""
+    return qmodel.load_scene(actuation="torque")
+
+
+@pytest.fixture(scope="session")
+def trot_record(torque_scene, params):
+    """8 s of the default trot under its default (model) control, every step recorded."""
+    from quadsim import gait, locomotion
+
+    return locomotion.run_gait(torque_scene, gait.load_gait("trot"), 8.0, params)
+
+
+@pytest.fixture(scope="session")
+def servo_trot_record(scene):
+    """8 s of the default trot driven by the position servos (the ADAMS-style mode)."""
     from quadsim import gait, sim
 
     return sim.run(scene, gait.load_gait("trot"), 8.0)

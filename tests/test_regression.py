@@ -1,7 +1,10 @@
 """The paper's claims (section 4.3) as regression tests on the default trot.
 
-Claims our physics does not reproduce are kept as strict xfails (a pass would be reported as a
-failure, so they cannot silently flip); the evidence is in docs/results.md.
+The default trot runs under the model controller (its torques are the robot's, not a servo
+tuning's); the paper's own condition, trot_paper, keeps its motion drivers (servos) and guards
+claim 2, the singular touchdown. Claims our physics does not reproduce are kept as strict
+xfails (a pass would be reported as a failure, so they cannot silently flip); the evidence is
+in docs/results.md and docs/control.md.
 """
 
 from __future__ import annotations
@@ -50,6 +53,11 @@ def test_support_torque_exceeds_swing_torque(claims, role):
     _check(claims, f"{role}: support mean |tau| > swing mean |tau|")
 
 
+@pytest.mark.xfail(
+    strict=True,
+    reason="force-controlled legs follow their loads: the rear legs carry more (RL_knee 14.4 "
+    "vs FR_knee 10.5 N m peak) and their knees differ by 1.7-1.9 deg RMS (docs/control.md)",
+)
 def test_diagonal_pairs_move_identically(claims):
     _check(claims, "diagonal legs move identically (RMS < 1 deg)")
 
@@ -62,7 +70,6 @@ def test_walks(claims):
     _check(claims, "walks at the commanded speed within 10%")
 
 
-@pytest.mark.xfail(strict=True, reason=KNOWN)
 def test_hip_within_25nm_outside_singular_windows(claims):
     _check(claims, "hip |tau| <= 25 N m outside singular windows")
 
@@ -146,6 +153,11 @@ def paper_claims(scene, params, geoms):
 def test_paper_gait_peaks_at_the_singular_end_of_swing(paper_claims, role):
     """Claim 2 of the paper: the largest torque of each cycle at the end of swing, |J| = 0."""
     _check(paper_claims, f"{role}: each cycle's peak at the end of swing, singular")
+
+
+def test_paper_gait_diagonal_pairs_move_identically(paper_claims):
+    """The paper's trot drives both legs of a pair with the same motion: so must the model."""
+    _check(paper_claims, "diagonal legs move identically (RMS < 1 deg)")
 
 
 def test_paper_gait_walks_and_carries_its_weight(paper_claims):

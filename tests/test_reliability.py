@@ -628,9 +628,9 @@ def test_diverged_run_keeps_incomplete_logs(tmp_path, timestep, integrator, serv
         f"[servo]\nfrequency_hz = {servo_hz}\n"
     )
     out = tmp_path / "run"
-    code, _, err = _call(
-        RUN_TROT.main, ["--params", str(params), "--duration", "3", "--out", str(out), "--quiet"]
-    )
+    argv = ["--params", str(params), "--duration", "3", "--out", str(out), "--quiet"]
+    # The stiff servos diverge; the model controller refuses a step above 2 ms before running.
+    code, _, err = _call(RUN_TROT.main, [*argv, "--control", "servo"])
     assert code == 1
     _assert_one_line_error(err, ("t = ",))
     match = re.search(r"diverged at t = ([0-9.]+) s: joint (\w+)", err)
@@ -800,6 +800,7 @@ def test_failed_run_into_reused_folder_leaves_only_its_own_files(tmp_path):
         "[servo]\nfrequency_hz = 15.0\n"
     )
     argv = ["--params", str(params), "--duration", "2", "--out", str(out), "--quiet", "--overwrite"]
+    argv += ["--control", "servo"]  # stiff servos diverge; the model controller refuses 10 ms
     code, _, _ = _call(RUN_TROT.main, argv)
     assert code == 1
     assert sorted(p.name for p in out.iterdir()) == ["trot.INCOMPLETE.mcap", "trot.INCOMPLETE.rrd"]

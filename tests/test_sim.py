@@ -58,8 +58,8 @@ def test_same_inputs_same_numbers(scene):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
 
 
-def test_the_robot_walks(trot_record):
-    rec = trot_record
+def test_the_robot_walks(servo_trot_record):
+    rec = servo_trot_record
     speed = analysis.mean_speed(rec)
     assert speed == pytest.approx(rec.gait.speed, rel=0.10)
     roll, pitch = analysis.roll_pitch(rec)
@@ -71,13 +71,15 @@ def test_the_robot_walks(trot_record):
     assert np.abs(rec.trunk_pos[:, 2][w] - expected).max() < 0.03
 
 
-def test_servos_track_within_one_degree(trot_record):
-    err = np.degrees(analysis.tracking_rms(trot_record))
+def test_servos_track_within_one_degree(servo_trot_record):
+    err = np.degrees(analysis.tracking_rms(servo_trot_record))
     assert err.max() < 1.0, dict(zip(JOINTS, err.round(3), strict=True))
 
 
-def test_feet_carry_the_weight(trot_record, params):
-    assert analysis.weight_balance(trot_record, params.mass.total) == pytest.approx(1.0, abs=0.02)
+def test_feet_carry_the_weight(servo_trot_record, params):
+    assert analysis.weight_balance(servo_trot_record, params.mass.total) == pytest.approx(
+        1.0, abs=0.02
+    )
 
 
 @pytest.mark.parametrize("name", sorted(p.stem for p in G.GAITS_DIR.glob("*.toml")))

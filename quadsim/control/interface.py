@@ -33,9 +33,10 @@ class Controller:
     """Base class of closed-loop controllers.
 
     Subclasses set :attr:`rate_hz` and implement :meth:`reset` and :meth:`compute`. The
-    attributes :attr:`stance`, :attr:`phase`, :attr:`q_ref` and :attr:`qd_ref` are copied into
-    the record after every tick; a controller that has no notion of them may leave the defaults
-    (every leg in stance, phase 0, the references equal to the measured joint state).
+    attributes :attr:`stance`, :attr:`phase`, :attr:`q_ref`, :attr:`qd_ref` and
+    :attr:`foot_ref` are copied into the record after every tick; a controller that has no
+    notion of them may leave the defaults (every leg in stance, phase 0, the references equal
+    to the measured joint state).
     """
 
     rate_hz: float = 500.0
@@ -52,6 +53,10 @@ class Controller:
         """Joint angle references [rad], or None for 'the measured angles'."""
         self.qd_ref: np.ndarray | None = None
         """Joint velocity references [rad/s], or None for 'the measured velocities'."""
+        self.foot_ref: np.ndarray | None = None
+        """Desired foot positions, world frame, shape (4, 3) [m], or None. When set (and
+        :attr:`q_ref` is None) the record's joint references of the legs not in stance are
+        the inverse kinematics of these targets from the measured trunk pose."""
 
     def reset(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """Prepare for a run starting from the state in ``data`` (called once, before t = 0)."""

@@ -22,10 +22,12 @@ import mujoco
 import numpy as np
 
 from quadsim.control.interface import Controller
+from quadsim.control.swing import reachable
 from quadsim.errors import ConfigError, SimulationError
 from quadsim.gait import Gait
+from quadsim.kinematics import LegGeometry, inverse_kinematics
 from quadsim.model import rotor_inertia
-from quadsim.params import JOINTS
+from quadsim.params import JOINTS, LEGS
 from quadsim.sim import Record, SensorLayout, check_chunk, record_buffers, store_sensors
 
 
@@ -36,9 +38,14 @@ def steps_per_tick(model: mujoco.MjModel, rate_hz: float) -> int:
       ConfigError: The rate is below 500 Hz or above the integration rate.
     """
     dt = float(model.opt.timestep)
+    if dt > 1.0 / 500.0:
+        raise ConfigError(
+            f"sim.timestep = {dt:g} s allows at most {1.0 / dt:g} Hz of control; the model "
+            "controller runs at >= 500 Hz: valid range (0, 0.002] s, or --control servo"
+        )
     if not 500.0 <= rate_hz <= 1.0 / dt * (1 + 1e-9):
         raise ConfigError(
-            f"control rate = {rate_hz:g} Hz; valid range [500, {1.0 / dt:g}] Hz with "
+            f"control.rate_hz = {rate_hz:g}; valid range [500, {1.0 / dt:g}] Hz with "
             f"timestep {dt:g} s"
         )
     n = max(1, int(round(1.0 / (rate_hz * dt))))
@@ -137,6 +144,8 @@ def run(
     tick_phase = np.empty((ntick, 4))
     tick_qref = np.empty((ntick, 12))
     tick_qdref = np.empty((ntick, 12))
+    tick_foot = np.empty((ntick, 4, 3))
+    geoms = {leg: LegGeometry.from_model(model, leg) for leg in LEGS}
     filled = 0
     for start in range(0, nstep, per_chunk):
         stop = min(nstep, start + per_chunk)
@@ -160,6 +169,7 @@ def run(
                 tick_phase[tick] = controller.phase
                 tick_qref[tick] = controller.q_ref if controller.q_ref is not None else np.nan
                 tick_qdref[tick] = controller.qd_ref if controller.qd_ref is not None else np.nan
+                tick_foot[tick] = controller.foot_ref if controller.foot_ref is not None else np.nan
                 k += 1
                 for _ in range(min(sub - 1, stop - k)):
                     mujoco.mj_step(model, data)
@@ -212,6 +222,10 @@ def run(
         out["stance"][k0:k1] = tick_stance[ticks]
         out["phase"][k0:k1] = tick_phase[ticks]
         q_ref, qd_ref = tick_qref[ticks], tick_qdref[ticks]
+        if np.isnan(q_ref).all() and k1 > k0 and np.isfinite(tick_foot[ticks]).all():
+            q_ref, qd_ref = _joint_references(
+                geoms, tick_foot[ticks], out, slice(k0, k1), dt * record_every
+            )
         out["q_ref"][k0:k1] = np.where(np.isnan(q_ref), out["q"][k0:k1], q_ref)
         out["qd_ref"][k0:k1] = np.where(np.isnan(qd_ref), out["qd"][k0:k1], qd_ref)
         filled = k1
@@ -235,3 +249,42 @@ def run(
         "rotor_inertia_kgm2": dict(zip(JOINTS, rotor_inertia(model).tolist(), strict=True)),
     }
     return Record(**out, timestep=dt, gait=gait, meta=meta)
+
+
+def _joint_references(
+    geoms: dict[str, LegGeometry],
+    feet: np.ndarray,
+    out: dict[str, np.ndarray],
+    rows: slice,
+    dt: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Joint references of the legs not in stance from their foot targets, NaN in stance.
+
+    The target, world frame, is taken into each hip frame with the measured trunk pose and
+    turned into joint angles by the analytic inverse kinematics; the rates are differences.
+    """
+    w, x, y, z = out["trunk_quat"][rows].T
+    rot = np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        axis=-2,
+    )
+    rel = feet - out["trunk_pos"][rows][:, None, :]
+    local = np.einsum("nba,nlb->nla", rot, rel)  # R^T (p - trunk)
+    q_ref = np.full((rel.shape[0], 12), np.nan)
+    qd_ref = np.full_like(q_ref, np.nan)
+    stance = out["stance"][rows]
+    for i, leg in enumerate(LEGS):
+        g = geoms[leg]
+        free = ~stance[:, i]
+        if not free.any():
+            continue
+        q = inverse_kinematics(g, reachable(g, local[:, i] - g.hip))
+        cols = slice(3 * i, 3 * i + 3)
+        q_ref[free, cols] = q[free]
+        if q.shape[0] > 1:
+            qd_ref[free, cols] = np.gradient(q, dt, axis=0)[free]
+    return q_ref, qd_ref

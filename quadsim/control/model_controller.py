@@ -184,8 +184,6 @@ class ModelController(Controller):
         self.scale = np.ones(4)
         self.stance_mask = np.ones(4, dtype=bool)
         self.wrench = np.zeros(6)
-        self.q_ref = data.qpos[self.qadr].copy()
-        self.qd_ref = np.zeros(12)
         self.stance = np.ones(4, dtype=bool)
         self.weight = np.array([0.0, 0.0, self.mass * GRAVITY])
         self.signs = np.array(
@@ -277,10 +275,7 @@ class ModelController(Controller):
         tau = (self.jac.T @ force)[self.dof]
         tau += np.where(stance3, 0.0, ref[:, 12:15].ravel())
         np.clip(tau, -self.limit, self.limit, out=self.tau)
-        # References for the record: the planned joint path in swing, the measured in stance.
-        q = qpos[self.qadr]
-        self.q_ref = np.where(stance3, q, ref[:, 6:9].ravel())
-        self.qd_ref = np.where(stance3, qvel[self.dof], ref[:, 9:12].ravel())
+        self.foot_ref = ref[:, 0:3]
         return self.tau
 
     def _schedule(

@@ -1,0 +1,145 @@
+"""Run a gait the way its ``[control]`` table says: the model controller or the servos.
+
+``mode = "model"`` runs :class:`~quadsim.control.model_controller.ModelController` in the
+closed loop of :func:`quadsim.control.loop.run` on the torque-driven scene, starting from the
+gait's standing pose; ``mode = "servo"`` runs the position servos of :func:`quadsim.sim.run`
+from the ``home`` keyframe. Both return the same :class:`~quadsim.sim.Record`, whose ``meta``
+says which mode, gain scale and control rate produced it.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from collections.abc import Callable
+
+import mujoco
+import numpy as np
+
+from quadsim import model as model_mod
+from quadsim import sim
+from quadsim.control.config import GAIN_SCALE_RANGE, MODES
+from quadsim.errors import ConfigError
+from quadsim.gait import Gait
+from quadsim.params import RobotParams
+
+ACTUATION = {"model": "torque", "servo": "servo"}
+"""The scene each control mode needs (``quadsim.model.ACTUATIONS``)."""
+
+
+def check_mode(mode: str) -> str:
+    """Return ``mode`` or raise ConfigError listing the valid modes."""
+    if mode not in MODES:
+        raise ConfigError(f"control mode {mode!r}; valid: {', '.join(repr(m) for m in MODES)}")
+    return mode
+
+
+def check_gain_scale(k: float) -> float:
+    """Return ``k`` or raise ConfigError with the valid range."""
+    lo, hi = GAIN_SCALE_RANGE
+    if not (isinstance(k, int | float) and np.isfinite(k) and lo <= k <= hi):
+        raise ConfigError(f"gain scale = {k!r}; valid range [{lo:g}, {hi:g}]")
+    return float(k)
+
+
+def scale_servo_gains(model: mujoco.MjModel, k: float) -> mujoco.MjModel:
+    """Multiply every servo's kp and kv by ``k`` in place (a gain-sensitivity study).
+
+    The consistent-damping armature (timestep x kv) follows the new kv, so the scheme of
+    :class:`quadsim.params.SimOptions` is kept; the control range (setpoint plus kv / kp times
+    the speed limit) does not change, since kv / kp does not.
+
+    Returns:
+      The same model.
+    """
+    k = check_gain_scale(k)
+    act = [model.actuator(j).id for j in sim.JOINTS]
+    consistent = sim.damping_scheme(model) == "consistent"
+    model.actuator_gainprm[act, 0] *= k
+    model.actuator_biasprm[act, 1] *= k
+    model.actuator_biasprm[act, 2] *= k
+    if consistent:
+        model_mod.set_consistent_damping(model)
+    return model
+
+
+def run_gait(
+    model: mujoco.MjModel,
+    gait: Gait,
+    duration: float,
+    params: RobotParams,
+    *,
+    mode: str | None = None,
+    gain_scale: float = 1.0,
+    push: tuple[float, np.ndarray] | None = None,
+    record_every: int = 1,
+    on_chunk: Callable[[sim.Record], None] | None = None,
+    check_fall: bool = True,
+) -> sim.Record:
+    """Simulate ``gait`` in its control mode on a scene built for that mode.
+
+    Args:
+      model: The scene, ``ACTUATION[mode]``-driven (see :func:`scene`).
+      gait: The gait; its ``control`` table gives the mode and the controller settings.
+      duration: Simulated time [s].
+      params: The robot's parameters (foot radius, servo speed limit).
+      mode: Overrides ``gait.control.mode``.
+      gain_scale: Multiplies every feedback gain of the active controller [-].
+      push: (time [s], impulse on the trunk (3,) [N s]), model mode only.
+      record_every: Keep every k-th step.
+      on_chunk: Called with each simulated chunk.
+      check_fall: Stop when the trunk falls to the ground.
+
+    Raises:
+      ConfigError: Bad arguments, before anything runs.
+      SimulationError: The run diverged or fell.
+    """
+    mode = check_mode(mode if mode is not None else gait.control.mode)
+    gain_scale = check_gain_scale(gain_scale)
+    gait = dataclasses.replace(gait, control=dataclasses.replace(gait.control, mode=mode))
+    if mode == "servo":
+        if push is not None:
+            raise ConfigError("push: the servo mode replays fixed setpoints; use --control model")
+        if gain_scale != 1.0:
+            model = scale_servo_gains(copy.copy(model), gain_scale)
+        rec = sim.run(
+            model,
+            gait,
+            duration,
+            record_every=record_every,
+            max_speed=params.servo.max_speed,
+            on_chunk=on_chunk,
+            check_fall=check_fall,
+        )
+    else:
+        from quadsim.control import loop
+        from quadsim.control.model_controller import ModelController, stand_pose
+
+        controller = ModelController(gait, gain_scale=gain_scale)
+        rec = loop.run(
+            model,
+            controller,
+            gait,
+            duration,
+            initial_qpos=stand_pose(model, gait, params.leg.foot_radius),
+            record_every=record_every,
+            on_chunk=on_chunk,
+            check_fall=check_fall,
+            push=push,
+        )
+    rec.meta.update({"control_mode": mode, "gain_scale": gain_scale})
+    return rec
+
+
+def scene(params: RobotParams | None, mode: str, committed: bool) -> mujoco.MjModel:
+    """The scene for a control mode.
+
+    Args:
+      params: Parameters to compile from (ignored when ``committed``).
+      mode: 'model' or 'servo'.
+      committed: Load ``models/scene.xml`` (the default parameters) instead of compiling.
+    """
+    actuation = ACTUATION[check_mode(mode)]
+    if committed:
+        return model_mod.load_scene(actuation=actuation)
+    return model_mod.compile_scene(params, actuation=actuation)
