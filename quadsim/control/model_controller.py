@@ -57,17 +57,16 @@ def _yaw_rotation(yaw: float) -> np.ndarray:
 def neutral_feet(gait: Gait, geoms: dict[str, LegGeometry]) -> np.ndarray:
     """Each foot's neutral point in the trunk frame at the gait's stance height, (4, 3) [m].
 
-    The middle of the servo gait's stance stroke (``touchdown_x - step_length / 2`` ahead of
-    the hip axis, ``lateral_offset`` outward of the thigh plane), so both modes stand alike.
+    Under the hip axis, ``lateral_offset`` outward of the thigh plane: Raibert's neutral point.
+    The servo gait's ``touchdown_x`` and ``step_length`` do not enter: under model control the
+    stride follows from the commanded speed (a fixed touchdown point would move the stance
+    behind the hip as the speed grows, to a straight rear leg at 0.8 m/s).
     """
     out = np.empty((4, 3))
-    x_mid = (gait.touchdown_x if gait.touchdown_x is not None else 0.0) - gait.step_length / 2
     for i, leg in enumerate(LEGS):
         g = geoms[leg]
         side = math.copysign(1.0, g.offset) if g.offset != 0 else 1.0
-        out[i] = g.hip + np.array(
-            [x_mid, g.offset + side * gait.lateral_offset, -gait.stance_height]
-        )
+        out[i] = g.hip + np.array([0.0, g.offset + side * gait.lateral_offset, -gait.stance_height])
     return out
 
 
