@@ -21,6 +21,7 @@ from __future__ import annotations
 import daqp
 import numpy as np
 
+from quadsim.control import kernels
 from quadsim.errors import SimulationError
 
 FORCE_WEIGHT = 1.0
@@ -32,16 +33,6 @@ REGULARISATION = 1e-4
 """alpha: keeps the Hessian positive definite and picks the least-force solution [-]."""
 SMOOTHING = 1e-3
 """beta: penalises the change from the previous tick's forces [-]."""
-
-_SKEW = [
-    # (row of the moment, column within the foot's 3, component of r, sign): [r]x
-    (0, 1, 2, -1.0),
-    (0, 2, 1, 1.0),
-    (1, 0, 2, 1.0),
-    (1, 2, 0, -1.0),
-    (2, 0, 1, -1.0),
-    (2, 1, 0, 1.0),
-]
 
 
 class ForceQP:
@@ -61,26 +52,16 @@ class ForceQP:
         self.a = np.zeros((6, 12))
         for i in range(4):
             self.a[0:3, 3 * i : 3 * i + 3] = np.eye(3)
-        rows, cols, comp, sign = [], [], [], []
-        for i in range(4):
-            for row, col, c, s in _SKEW:
-                rows.append(3 + row)
-                cols.append(3 * i + col)
-                comp.append(3 * i + c)
-                sign.append(s)
-        self._rows, self._cols = np.array(rows), np.array(cols)
-        self._comp, self._sign = np.array(comp), np.array(sign)
         self.weight = np.array([FORCE_WEIGHT] * 3 + [TORQUE_WEIGHT] * 3)
-        self._sa = np.empty((6, 12))
         self.h = np.empty((12, 12))
         self.g = np.empty(12)
-        self._diag = np.arange(12)
         self.set_normals(np.tile([0.0, 0.0, 1.0], (4, 1)))
         n_c = self.constraints.shape[0]
         self.upper = np.zeros(12 + n_c)
         self.lower = np.zeros(12 + n_c)
         self.lower[12:] = -1e30
         self.sense = np.zeros(12 + n_c, dtype=np.int32)
+        """Constraint kinds for DAQP: 0 inequality, 5 equality (a swinging foot's zero)."""
         self.f = np.zeros(12)
         """Forces of the last solve, world frame, legs stacked [N]."""
         self.failures = 0
@@ -105,6 +86,55 @@ class ForceQP:
             c[5 * i + 4, cols] = n
         self.constraints = c
 
+    def prepare(
+        self,
+        feet: np.ndarray,
+        com: np.ndarray,
+        wrench: np.ndarray,
+        scale: np.ndarray,
+        stance: np.ndarray,
+    ) -> None:
+        """Build the QP for feet at ``feet`` (4, 3) and the CoM at ``com`` (3,), world frame."""
+        kernels.qp_matrices(
+            feet,
+            com,
+            wrench,
+            self.weight,
+            REGULARISATION,
+            SMOOTHING,
+            self.f,
+            stance,
+            scale,
+            self.force_min,
+            self.force_max,
+            self.a,
+            self.h,
+            self.g,
+            self.upper,
+            self.lower,
+            self.sense,
+        )
+
+    def solve_prepared(self) -> np.ndarray:
+        """Solve the QP :meth:`prepare` built; the previous forces if the solver fails.
+
+        Raises:
+          SimulationError: The solver failed on more than 50 ticks of the run.
+        """
+        x, _, exitflag, _ = daqp.solve(
+            self.h, self.g, self.constraints, self.upper, self.lower, self.sense
+        )
+        if exitflag < 1:
+            self.failures += 1
+            if self.failures > 50:
+                raise SimulationError(
+                    f"the stance-force QP failed {self.failures} times (DAQP exit flag "
+                    f"{exitflag}): the feet in contact cannot hold the trunk"
+                )
+            return self.f
+        self.f[:] = x
+        return self.f
+
     def solve(
         self, r: np.ndarray, wrench: np.ndarray, scale: np.ndarray, stance: np.ndarray
     ) -> np.ndarray:
@@ -119,39 +149,11 @@ class ForceQP:
         Returns:
           f, shape (12,) [N] (a view of :attr:`f`, valid until the next solve).
         """
-        a = self.a
-        a[self._rows, self._cols] = self._sign * r[self._comp]
-        np.multiply(self.weight[:, None], a, out=self._sa)
-        np.matmul(a.T, self._sa, out=self.h)
-        self.h[self._diag, self._diag] += REGULARISATION + SMOOTHING
-        np.matmul(self._sa.T, wrench, out=self.g)
-        self.g += SMOOTHING * self.f
-        np.negative(self.g, out=self.g)
-        up, lo, sense = self.upper, self.lower, self.sense
-        # Simple bounds: a swinging foot's forces are fixed at zero, a stance foot's are free
-        # (the cone rows bound them).
-        for i in range(4):
-            s = 3 * i
-            if stance[i]:
-                up[s : s + 3] = 1e30
-                lo[s : s + 3] = -1e30
-                sense[s : s + 3] = 0
-                up[16 + 5 * i] = self.force_max * scale[i]
-                lo[16 + 5 * i] = self.force_min * scale[i]
-            else:
-                up[s : s + 3] = 0.0
-                lo[s : s + 3] = 0.0
-                sense[s : s + 3] = 5
-                up[16 + 5 * i] = 1e30
-                lo[16 + 5 * i] = -1e30
-        x, _, exitflag, _ = daqp.solve(self.h, self.g, self.constraints, up, lo, sense)
-        if exitflag < 1:
-            self.failures += 1
-            if self.failures > 50:
-                raise SimulationError(
-                    f"the stance-force QP failed {self.failures} times (DAQP exit flag "
-                    f"{exitflag}): the feet in contact cannot hold the trunk"
-                )
-            return self.f
-        self.f[:] = x
-        return self.f
+        self.prepare(
+            np.ascontiguousarray(r, dtype=float).reshape(4, 3),
+            np.zeros(3),
+            np.asarray(wrench, dtype=float),
+            np.asarray(scale, dtype=float),
+            np.asarray(stance, dtype=bool),
+        )
+        return self.solve_prepared()

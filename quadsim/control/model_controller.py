@@ -25,18 +25,18 @@ import math
 import mujoco
 import numpy as np
 
-from quadsim.control import swing
+from quadsim.control import kernels, swing
 from quadsim.control.balance import ForceQP
 from quadsim.control.command import SpeedCommand
 from quadsim.control.config import ControlConfig
 from quadsim.control.interface import Controller
 from quadsim.dynamics import LegDynamics
 from quadsim.errors import ConfigError
-from quadsim.gait import Gait, _smoothstep5
+from quadsim.gait import Gait
 from quadsim.kinematics import LegGeometry, inverse_kinematics
 from quadsim.params import GRAVITY, JOINTS, LEGS
 
-STANCE, SWING, SEEK = 0, 1, 2
+STANCE, SWING, SEEK = kernels.STANCE, kernels.SWING, kernels.SEEK
 """Leg states: supporting, flying along its planned path, searching for a late ground."""
 
 TOUCHDOWN_TOLERANCE = 0.02
@@ -163,33 +163,35 @@ class ModelController(Controller):
         self.kp_s = np.tile(k.swing_kp, 4)
         self.kd_s = np.tile(k.swing_kd, 4)
         self.offsets = gait.phase_offsets.as_array()
-        # Per-leg schedule, in Python lists: read and written every tick one leg at a time.
+        # Per-leg schedule (kernels.schedule advances it).
         t0, period, duty = gait.start_time, gait.period, gait.duty_factor
-        self.state = [STANCE] * 4
-        self.t_contact = [-1e9] * 4
-        self.t_lift = [t0 + ((duty - o) % 1.0) * period for o in self.offsets.tolist()]
-        self.t_lo = [0.0] * 4
-        self.t_seek = [0.0] * 4
+        self.state = np.full(4, STANCE, dtype=np.int64)
+        self.t_contact = np.full(4, -1e9)
+        self.t_lift = t0 + ((duty - self.offsets) % 1.0) * period
+        self.t_lo = np.zeros(4)
+        self.t_seek = np.zeros(4)
         self.table = np.zeros((4, swing.FEEDFORWARD_SAMPLES + 1, _COLS))
         self.p1 = np.zeros((4, 3))
-        self.footholds = np.zeros((4, 3))
         self.stance_half = (gait.stance_time + cfg.force_ramp) / 2
-        # Buffers of the tick.
-        nv = model.nv
-        self.jac = np.zeros((12, nv))
+        # Buffers of the tick, allocated once.
+        self.jac = np.zeros((12, model.nv))
         self._jac3 = [self.jac[3 * i : 3 * i + 3] for i in range(4)]
         self.pf = np.zeros((4, 3))
-        self.force = np.zeros(12)
+        self._touch = np.zeros(4)
+        self._lifting = np.zeros(4, dtype=np.int64)
+        self.ref = np.zeros((4, _COLS))
+        self.footholds = np.zeros((4, 3))
+        self.shift = np.zeros((4, 3))
         self.scale = np.ones(4)
-        self.stance_mask = np.ones(4, dtype=bool)
         self.wrench = np.zeros(6)
         self.stance = np.ones(4, dtype=bool)
-        self.weight = np.array([0.0, 0.0, self.mass * GRAVITY])
+        self.foot_ref = np.zeros((4, 3))
         self.signs = np.array(
             [[1.0 if leg[0] == "F" else -1.0, 1.0 if leg[1] == "L" else -1.0] for leg in LEGS]
         )
         self.mid_swing = (1.0 + gait.duty_factor) / 2
-        self._sway_p, self._sway_v, self._sway_a = np.zeros(3), np.zeros(3), np.zeros(3)
+        self.sway_state = np.zeros((3, 3))
+        """Body sway: offset, velocity, acceleration of the trunk reference (rows), world."""
 
     def _composite_inertia(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
         """Inertia of the whole robot about its CoM in the trunk frame, at the initial pose."""
@@ -212,120 +214,125 @@ class ModelController(Controller):
 
     def compute(self, t: float, data: mujoco.MjData) -> np.ndarray:
         """Joint torques for the next tick (see :class:`Controller`)."""
-        model = self.model
+        model, cfg = self.model, self.config
         qpos, qvel = data.qpos, data.qvel
         rot = data.xmat[self.trunk].reshape(3, 3)
         pos, vel = qpos[0:3], qvel[0:3]
-        omega = rot @ qvel[3:6]
         pf = self.pf
         np.take(data.site_xpos, self.sites, axis=0, out=pf)
         for i, site in enumerate(self.sites):
             mujoco.mj_jacSite(model, data, self._jac3[i], None, site)
-        vf = self.jac @ qvel
+        np.take(data.sensordata, self.touch, out=self._touch)
         v_cmd, a_cmd = self.command.at(t)
         # The footholds' speed feedback reads the trunk velocity averaged over about half a
         # cycle: within a stride it swings periodically, and its value at a given phase
         # would bias every foothold by k times that swing (a gain-dependent stance).
         self.v_avg += self.v_alpha * (vel - self.v_avg)
-        self._schedule(t, data.sensordata[self.touch].tolist(), rot, pos, vel, v_cmd)
-
-        # Stance: the wrench and its distribution.
-        p_ref, v_ref = self.p_ref, self.v_ref
-        lim = self.config.position_error_max
-        p_ref[0] = min(max(p_ref[0] + v_cmd * self.dt, pos[0] - lim), pos[0] + lim)
-        p_ref[1] = min(max(p_ref[1], pos[1] - lim), pos[1] + lim)
-        v_ref[0] = v_cmd
-        acc = self.kp_p * (p_ref + self._sway_p - pos) + self.kd_p * (v_ref + self._sway_v - vel)
-        acc[0] += a_cmd
-        acc += self._sway_a
-        w = self.wrench
-        w[0:3] = self.mass * acc + self.weight
-        # Attitude error of a level trunk heading along x: vee(R^T - R) / 2 (world frame).
-        err = np.array([rot[1, 2] - rot[2, 1], rot[2, 0] - rot[0, 2], rot[0, 1] - rot[1, 0]])
-        alpha = 0.5 * self.kp_r * err - self.kd_r * omega
-        w[3:6] = rot @ (self.inertia @ (rot.T @ alpha))
-        com = data.subtree_com[self.trunk]
-        ref = self._swing_reference(t)
-        # The swinging legs' own acceleration relative to the trunk (a 2.7 kg leg is a
-        # ninth of the robot): the stance feet push for it, and for its moment about the CoM.
-        swinging = ~self.stance_mask
-        if swinging.any():
-            push = self.leg_mass * ref[swinging, 18:21]
-            arm = (ref[swinging, 15:18] + self.hips[swinging]) @ rot.T + pos - com
-            w[0:3] += push.sum(axis=0)
-            w[3:6] += np.cross(arm, push).sum(axis=0)
-        r = (pf - com).ravel()
-        f = self.qp.solve(r, w, self.scale, self.stance_mask)
-
-        # Swing: planned path, its end moved to the current foothold, Cartesian PD, eq. 9
-        # feed-forward; all legs, then masked.
-        shift = self._footholds(rot, pos, self.v_avg, v_cmd, t) - self.p1
-        shift[:, 2] = 0.0
-        u = np.clip((t - np.array(self.t_lo)) / self.flight, 0.0, 1.0)
-        w_s, dw_s = _smoothstep5(u)
-        ref[:, 0:3] += w_s[:, None] * shift
-        ref[:, 3:6] += (dw_s / self.flight)[:, None] * shift
-        force = self.force
-        np.subtract(ref[:, 0:3].ravel(), pf.ravel(), out=force)
-        force *= self.kp_s
-        force += self.kd_s * (ref[:, 3:6].ravel() - vf)
-        stance3 = np.repeat(self.stance_mask, 3)
-        np.copyto(force, -f, where=stance3)
-        tau = (self.jac.T @ force)[self.dof]
-        tau += np.where(stance3, 0.0, ref[:, 12:15].ravel())
-        np.clip(tau, -self.limit, self.limit, out=self.tau)
-        self.foot_ref = ref[:, 0:3]
-        return self.tau
-
-    def _schedule(
-        self,
-        t: float,
-        touch: list[float],
-        rot: np.ndarray,
-        pos: np.ndarray,
-        vel: np.ndarray,
-        v_cmd: float,
-    ) -> None:
-        """Advance each leg's state; plan a swing at each lift-off."""
-        cfg, gait = self.config, self.gait
-        state, ramp = self.state, cfg.force_ramp
-        lifting = []
-        for i in range(4):
-            s = state[i]
-            if s == STANCE:
-                if t >= self.t_lift[i]:
-                    state[i] = SWING
-                    self.t_lo[i] = t
-                    self.t_lift[i] += gait.period
-                    lifting.append(i)
-            else:
-                u = (t - self.t_lo[i]) / self.flight
-                if touch[i] > cfg.contact_force and u > 0.5:
-                    state[i] = STANCE  # on time or early: the ground is where it was felt
-                    self.t_contact[i] = t
-                elif s == SWING and u >= 1.0:
-                    if self.pf[i, 2] - self.p1[i, 2] < TOUCHDOWN_TOLERANCE:
-                        # At the foothold: the force ramp presses the foot onto the ground.
-                        state[i] = STANCE
-                        self.t_contact[i] = t
-                    else:  # late: the ground is lower than planned
-                        state[i] = SEEK
-                        self.t_seek[i] = t
-            stance = state[i] == STANCE
-            self.stance_mask[i] = stance
-            if stance and ramp > 0:
-                self.scale[i] = max(
-                    0.0, min(1.0, (t - self.t_contact[i]) / ramp, (self.t_lift[i] - t) / ramp)
-                )
-            else:
-                self.scale[i] = 1.0
+        lifting = kernels.schedule(
+            t,
+            self._touch,
+            pf,
+            self.state,
+            self.t_lift,
+            self.t_lo,
+            self.t_contact,
+            self.t_seek,
+            self.p1,
+            self.flight,
+            self.gait.period,
+            cfg.force_ramp,
+            cfg.contact_force,
+            TOUCHDOWN_TOLERANCE,
+            self.stance,
+            self.scale,
+            self._lifting,
+        )
         if lifting:
-            self._plan(lifting, t, rot, pos, vel, v_cmd)
-        self.stance[:] = self.stance_mask
-        if t >= gait.start_time:
-            self.phase[:] = ((t - gait.start_time) / gait.period + self.offsets) % 1.0
-            if self.config.sway > 0:
+            self._plan(self._lifting[:lifting].tolist(), t, rot, pos, v_cmd)
+        if t >= self.gait.start_time:
+            np.mod((t - self.gait.start_time) / self.gait.period + self.offsets, 1.0, self.phase)
+            if cfg.sway > 0:
                 self._sway(rot)
+        ref = self.ref
+        kernels.swing_reference(
+            t,
+            self.table,
+            self.t_lo,
+            self.flight,
+            self.state,
+            self.t_seek,
+            self.p1,
+            cfg.touchdown_speed,
+            ref,
+        )
+        # Stance: the trunk wrench (with the swinging legs' own acceleration) and its
+        # distribution over the feet.
+        com = data.subtree_com[self.trunk]
+        kernels.wrench(
+            pos,
+            vel,
+            rot,
+            qvel[3:6],
+            com,
+            self.p_ref,
+            v_cmd,
+            a_cmd,
+            self.dt,
+            cfg.position_error_max,
+            self.sway_state,
+            self.kp_p,
+            self.kd_p,
+            self.kp_r,
+            self.kd_r,
+            self.mass,
+            GRAVITY,
+            self.inertia,
+            ref,
+            self.stance,
+            self.hips,
+            self.leg_mass,
+            self.wrench,
+        )
+        self.qp.prepare(pf, com, self.wrench, self.scale, self.stance)
+        f = self.qp.solve_prepared()
+        # Swing: the planned path with its end moved to the current foothold, Cartesian PD,
+        # eq. 9 feed-forward.
+        kernels.footholds(
+            pos,
+            math.atan2(rot[1, 0], rot[0, 0]),
+            self.v_avg,
+            v_cmd,
+            t,
+            self.t_lo,
+            self.flight,
+            self.stance_half,
+            self.neutral,
+            self.gains.foothold_k,
+            cfg.foothold_max,
+            self.foot_radius,
+            self.footholds,
+        )
+        np.subtract(self.footholds, self.p1, out=self.shift)
+        self.shift[:, 2] = 0.0
+        kernels.torques(
+            self.jac,
+            qvel,
+            pf,
+            ref,
+            self.shift,
+            t,
+            self.t_lo,
+            self.flight,
+            self.kp_s,
+            self.kd_s,
+            self.stance,
+            f,
+            self.dof,
+            self.limit,
+            self.tau,
+            self.foot_ref,
+        )
+        return self.tau
 
     def _sway(self, rot: np.ndarray) -> None:
         """Trunk reference offset, velocity and acceleration of the body sway (world frame).
@@ -340,53 +347,44 @@ class ModelController(Controller):
         ddw = -0.5 * omega**2 * np.cos(angle)
         yaw = math.atan2(rot[1, 0], rot[0, 0])
         c, s = math.cos(yaw), math.sin(yaw)
-        for out, k in ((self._sway_p, w), (self._sway_v, dw), (self._sway_a, ddw)):
+        for row, k in enumerate((w, dw, ddw)):
             x = -self.config.sway * float(self.signs[:, 0] @ k)
             y = -self.config.sway * float(self.signs[:, 1] @ k)
-            out[0], out[1] = c * x - s * y, s * x + c * y
+            self.sway_state[row, 0], self.sway_state[row, 1] = c * x - s * y, s * x + c * y
 
-    def _footholds(
-        self, rot: np.ndarray, pos: np.ndarray, vel: np.ndarray, v_cmd: float, t: float
-    ) -> np.ndarray:
-        """Footholds of the four legs for flights ending at ``t_lo + flight``, shape (4, 3).
+    def _plan(
+        self, legs: list[int], t: float, rot: np.ndarray, pos: np.ndarray, v_cmd: float
+    ) -> None:
+        """Footholds and eq. 9 tables of the legs lifting off at ``t``.
 
-        The neutral point (the hip's stance point at the current yaw) carried by the
+        The footholds carry the neutral point (under the hip at the current yaw) by the
         commanded velocity to the touchdown and half the coming stance, plus the Raibert
         feedback k (v - v_cmd): a foot landing further along a motion faster than commanded
         decelerates it. The commanded, not the measured, velocity carries the neutral point:
         a walk's or a pace's sway makes the measured one swing by +-0.3 m/s, which over a
-        0.7 s lead would spread the feet by 0.2 m (docs/control.md).
+        0.7 s lead would spread the feet by 0.2 m (docs/control.md). Each tick moves the
+        path's end to the foothold computed the same way from the state of that tick.
         """
-        yaw = math.atan2(rot[1, 0], rot[0, 0])
-        c, s = math.cos(yaw), math.sin(yaw)
-        n = self.neutral
-        remaining = np.maximum(np.array(self.t_lo) + self.flight - t, 0.0)
-        lead = remaining + self.stance_half
-        k = self.gains.foothold_k
-        lim = self.config.foothold_max
-        out = self.footholds
-        for a, (vi, ci) in enumerate(((vel[0], v_cmd * c), (vel[1], v_cmd * s))):
-            rotated = (c * n[:, 0] - s * n[:, 1]) if a == 0 else (s * n[:, 0] + c * n[:, 1])
-            step = ci * lead + np.clip(k * (vi - ci), -lim, lim)
-            out[:, a] = pos[a] + rotated + step
-        out[:, 2] = self.foot_radius  # flat ground
-        return out
-
-    def _plan(
-        self,
-        legs: list[int],
-        t: float,
-        rot: np.ndarray,
-        pos: np.ndarray,
-        vel: np.ndarray,
-        v_cmd: float,
-    ) -> None:
-        """Footholds and eq. 9 tables of the legs lifting off at ``t``."""
         gait, cfg = self.gait, self.config
         yaw = math.atan2(rot[1, 0], rot[0, 0])
         rz = _yaw_rotation(yaw)
         v_cmd_w = rz @ np.array([v_cmd, 0.0, 0.0])
-        footholds = self._footholds(rot, pos, self.v_avg, v_cmd, t)
+        footholds = np.empty((4, 3))
+        kernels.footholds(
+            pos,
+            yaw,
+            self.v_avg,
+            v_cmd,
+            t,
+            self.t_lo,
+            self.flight,
+            self.stance_half,
+            self.neutral,
+            self.gains.foothold_k,
+            cfg.foothold_max,
+            self.foot_radius,
+            footholds,
+        )
         n = swing.FEEDFORWARD_SAMPLES
         u = np.linspace(0.0, 1.0, n + 1)
         times = u * self.flight
@@ -409,30 +407,12 @@ class ModelController(Controller):
             tab[:, 0:3], tab[:, 3:6] = path, path_v
             tab[:, 6:9], tab[:, 9:12], tab[:, 12:15] = q, qd, tau
             # The leg's CoM (eq. 8's r_0,i weighted by the link masses) and its acceleration
-            # relative to the trunk: what the stance feet must push for the swing (below).
+            # relative to the trunk: what the stance feet must push for the swing.
             dyn = self.dynamics[leg]
             com = np.einsum("i,nia->na", dyn.links.mass, dyn.com_positions(q)) / self.leg_mass
             dt = self.flight / n
             acc = np.gradient(np.gradient(com, dt, axis=0), dt, axis=0)
             tab[:, 15:18], tab[:, 18:21] = com, acc @ rz.T
-
-    def _swing_reference(self, t: float) -> np.ndarray:
-        """Interpolated table row of every leg at ``t``, shape (4, 15)."""
-        n = swing.FEEDFORWARD_SAMPLES
-        u = (t - np.array(self.t_lo)) / self.flight
-        x = np.clip(u, 0.0, 1.0) * n
-        i0 = np.minimum(x.astype(int), n - 1)
-        a = (x - i0)[:, None]
-        legs = np.arange(4)
-        lo, hi = self.table[legs, i0], self.table[legs, i0 + 1]
-        ref = lo + a * (hi - lo)
-        for i in range(4):
-            if self.state[i] == SEEK:
-                # Late touchdown: keep descending below the planned foothold.
-                ref[i, 0:3] = self.p1[i]
-                ref[i, 2] -= self.config.touchdown_speed * (t - self.t_seek[i])
-                ref[i, 3:6] = (0.0, 0.0, -self.config.touchdown_speed)
-        return ref
 
 
 def mujoco_quat_mat(quat: np.ndarray) -> np.ndarray:
