@@ -1,5 +1,7 @@
 """Timestep convergence of the torque envelope (issue #6: the largest step within 2%).
 
+Servo mode: docs/performance.md; model mode (the default trot's): docs/control.md.
+
 The envelope (peak, p95 and RMS of |tau| per joint over the steady gait, ``analysis.envelope``)
 of an 8 s default trot is compared between a step and half that step; the worst relative
 change over the 12 joints is reported per statistic. docs/performance.md holds the table
@@ -12,7 +14,7 @@ import dataclasses
 import time
 from dataclasses import dataclass
 
-from quadsim import analysis, sim
+from quadsim import analysis, locomotion
 from quadsim import gait as gait_mod
 from quadsim import model as model_mod
 from quadsim.params import RobotParams, load_params
@@ -38,14 +40,24 @@ class EnvelopeRun:
 
 
 def run_at(
-    timestep: float, params: RobotParams | None = None, gait: str = "trot", duration: float = 8.0
+    timestep: float,
+    params: RobotParams | None = None,
+    gait: str = "trot",
+    duration: float = 8.0,
+    mode: str | None = None,
 ) -> EnvelopeRun:
-    """Simulate ``gait`` for ``duration`` on the robot built at ``timestep``."""
+    """Simulate ``gait`` for ``duration`` on the robot built at ``timestep``.
+
+    ``mode`` ('model' or 'servo') overrides the gait's control mode; the model controller keeps
+    its rate (500 Hz) whatever the step, so only the integration is refined.
+    """
     p = params if params is not None else load_params()
     p = p.replace(sim=dataclasses.replace(p.sim, timestep=timestep))
-    model = model_mod.compile_scene(p)
+    g = gait_mod.load_gait(gait)
+    mode = mode if mode is not None else g.control.mode
+    model = model_mod.compile_scene(p, actuation=locomotion.ACTUATION[mode])
     t = time.perf_counter()
-    rec = sim.run(model, gait_mod.load_gait(gait), duration, max_speed=p.servo.max_speed)
+    rec = locomotion.run_gait(model, g, duration, p, mode=mode)
     wall = time.perf_counter() - t
     return EnvelopeRun(timestep, analysis.envelope(rec), analysis.mean_speed(rec), len(rec) / wall)
 

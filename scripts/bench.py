@@ -1,9 +1,11 @@
 """Benchmark: raw MuJoCo stepping vs the whole pipeline, memory, file sizes, sweep speed-up.
 
-Prints its figures from one run on this machine; the last line holds the pipeline / raw
-stepping ratio. Targets (issue #6): ratio <= 1.3, logging <= 15% of the total, a 60 s trot
-under 400 MB peak memory, parallel sweep >= 1.6x one worker.
-    python scripts/bench.py [--duration 20] [--skip-memory] [--skip-sweep]
+Prints its figures from one run on this machine, with PASS or FAIL beside each target; the
+last line holds the pipeline / raw stepping ratio. Targets: servo mode (issue #6) ratio <= 1.3
+per simulated second, logging <= 15% of the total, a 60 s trot under 400 MB peak memory,
+parallel sweep >= 1.6x one worker; model mode (issue #8) ratio <= 2.0.
+    python scripts/bench.py [--duration 20] [--mode both|model|servo] [--skip-memory]
+        [--skip-sweep]
 """
 
 from __future__ import annotations
@@ -24,7 +26,9 @@ from quadsim import gait as gait_mod
 from quadsim import model as model_mod
 from quadsim import runner, sim
 from quadsim.cli import ArgumentParser, run_cli
-from quadsim.params import REPO_ROOT
+from quadsim.control.model_controller import stand_pose
+from quadsim.locomotion import ACTUATION
+from quadsim.params import REPO_ROOT, load_params
 
 
 def raw_stepping(model: mujoco.MjModel, ctrl: np.ndarray) -> float:
@@ -80,6 +84,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--skip-memory", action="store_true")
     parser.add_argument("--skip-sweep", action="store_true")
     parser.add_argument(
+        "--mode",
+        choices=("both", "model", "servo"),
+        default="both",
+        help="control mode(s) to measure (both)",
+    )
+    parser.add_argument(
         "--pairs", type=int, default=3, help="runs with and without logs (default 3)"
     )
     try:
@@ -93,26 +103,42 @@ def main(argv: list[str] | None = None) -> int:
     return run_cli(lambda: bench(args))
 
 
-def bench(args: argparse.Namespace) -> int:
-    """The benchmark itself (figures printed as they are measured)."""
-    model = model_mod.load_scene()
+def _verdict(ok: bool) -> str:
+    return "PASS" if ok else "FAIL"
+
+
+def model_raw_stepping(model: mujoco.MjModel, qpos0: np.ndarray, ctrl: np.ndarray) -> float:
+    """Wall time of stepping the torque-driven scene through recorded torques in rollout [s]."""
+    data = mujoco.MjData(model)
+    data.qpos[:] = qpos0
+    mujoco.mj_forward(model, data)
+    full = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state = np.empty(mujoco.mj_stateSize(model, full))
+    mujoco.mj_getState(model, data, state, full)
+    out_state = np.empty((1, ctrl.shape[0], state.size))
+    out_sensor = np.empty((1, ctrl.shape[0], model.nsensordata))
+    t = time.perf_counter()
+    rollout.rollout(model, data, state, ctrl[None], state=out_state, sensordata=out_sensor)
+    return time.perf_counter() - t
+
+
+def measure(mode: str, args: argparse.Namespace) -> dict:
+    """Paired pipeline and raw-stepping runs of the default trot in one control mode.
+
+    The machine is shared, so runs alternate (with logs, without, raw) and medians are quoted;
+    the cost per simulated second removes the fixed costs: (T(D) - T(D/2)) of the pipeline
+    over the same difference of raw stepping. Raw stepping is MuJoCo's rollout of the same
+    scene through the same controls: the servo setpoints, or the torques the model controller
+    applied (recorded by the run itself).
+    """
     gait = gait_mod.load_gait("trot")
-    dt = model.opt.timestep
+    scene = model_mod.load_scene(actuation=ACTUATION[mode])
+    dt = scene.opt.timestep
     n = int(round(args.duration / dt))
-    t = time.perf_counter()
-    sp = gait_mod.setpoints(gait, sim.leg_geometries(model), np.arange(n) * dt)
-    t_gait = time.perf_counter() - t
-    ctrl = sim.servo_controls(model, sp.q, np.clip(sp.qd, -30, 30))
-    print(f"model: {model.nq} qpos, {model.nv} dof, timestep {dt * 1e3:.2f} ms")
-
-    t = time.perf_counter()
-    import rerun  # noqa: F401 - a once-per-process cost, not one of the run's stages
-
-    print(f"import rerun-sdk: {time.perf_counter() - t:.3f} s (once per process, not counted)")
-    # Paired runs, alternating with and without the logs: the machine is shared, so medians
-    # are quoted, the logging share is what the logs add, and ratios are taken pair by pair.
-    # The half-length runs give the cost per simulated second, without the fixed costs.
     half = args.duration / 2
+    if mode == "servo":
+        sp = gait_mod.setpoints(gait, sim.leg_geometries(scene), np.arange(n) * dt)
+        servo_ctrl = sim.servo_controls(scene, sp.q, np.clip(sp.qd, -30, 30))
 
     def pipeline(duration: float, logs: bool) -> tuple[float, runner.RunResult]:
         with tempfile.TemporaryDirectory() as tmp:
@@ -124,63 +150,118 @@ def bench(args: argparse.Namespace) -> int:
                 progress=False,
                 write_mcap=logs,
                 write_rerun=logs,
+                control=mode,
             )
             wall = time.perf_counter() - t
             result.paths = {k: p.stat().st_size for k, p in result.paths.items()}
             return wall, result
 
+    def raw(result: runner.RunResult, steps: int) -> float:
+        if mode == "servo":
+            return raw_stepping(scene, servo_ctrl[:steps])
+        qpos0 = stand_pose(scene, gait, load_params().leg.foot_radius)
+        return model_raw_stepping(scene, qpos0, result.record.torque[:steps])
+
     raws, full, bare, walls, marginal = [], [], [], [], []
     for _ in range(args.pairs):
-        raws.append(raw_stepping(model, ctrl))
         wall, result = pipeline(args.duration, True)
+        raws.append(raw(result, n))
         full.append(wall)
         walls.append(result.wall_s)
         sizes = result.paths
         bare.append(pipeline(args.duration, False)[0])
-        raw_half = raw_stepping(model, ctrl[: n // 2])
+        raw_half = raw(result, n // 2)
         marginal.append((wall - pipeline(half, True)[0]) / (raws[-1] - raw_half))
+    return {
+        "n": n,
+        "raws": raws,
+        "full": full,
+        "bare": bare,
+        "walls": walls,
+        "marginal": marginal,
+        "sizes": sizes,
+        "ratio": float(np.median(np.divide(full, raws))),
+    }
+
+
+def report(mode: str, m: dict, args: argparse.Namespace) -> None:
+    """Print one mode's figures and its verdicts against its targets."""
+    n, raws, full, bare = m["n"], m["raws"], m["full"], m["bare"]
     raw, total, nolog = (float(np.median(x)) for x in (raws, full, bare))
-    ratio = float(np.median(np.divide(full, raws)))
+    half = args.duration / 2
     print(
-        f"raw stepping: {n} steps in {raw:.3f} s = {n / raw:,.0f} steps/s "
+        f"{mode}: raw stepping: {n} steps in {raw:.3f} s = {n / raw:,.0f} steps/s "
         f"({raw / args.duration * 1e3:.1f} ms per simulated second; median of "
         f"{', '.join(f'{x:.3f}' for x in raws)})"
     )
-    w = {k: float(np.median([x[k] for x in walls])) for k in walls[0]}
+    w = {k: float(np.median([x[k] for x in m["walls"]])) for k in m["walls"][0]}
     added = total - nolog
     print(
-        f"pipeline, {args.duration:g} s trot with MCAP + Rerun + summary: {total:.3f} s "
+        f"{mode}: pipeline, {args.duration:g} s trot with MCAP + Rerun + summary: {total:.3f} s "
         f"(median of {args.pairs}: {', '.join(f'{x:.3f}' for x in full)})"
     )
     print(f"  setup                {w['setup']:7.3f} s (model, checks, output folder, writers)")
-    print(
-        f"  simulate             {w['simulate']:7.3f} s (setpoints, rollout, checks, and "
-        "the logs of each chunk while the next ones step)"
-    )
-    print(f"    of which gait generation {t_gait:.3f} s (setpoints of the whole run, alone)")
+    print(f"  simulate             {w['simulate']:7.3f} s (stepping, control, checks, logs)")
     print(f"  summary              {w['summary']:7.3f} s (envelope + summary.json)")
     print(f"  close the logs       {w['log_close']:7.3f} s (MCAP summary, .rrd footer, renames)")
     print(
-        f"    of which writing the logs: MCAP {w['mcap_busy']:.3f} s, "
-        f"Rerun {w['rrd_busy']:.3f} s (beside the stepping thread)"
+        f"    of which writing the logs: MCAP {w['mcap_busy']:.3f} s, Rerun {w['rrd_busy']:.3f} s"
     )
     print(
-        f"same run without MCAP and Rerun: {nolog:.3f} s (median of "
+        f"{mode}: same run without MCAP and Rerun: {nolog:.3f} s (median of "
         f"{', '.join(f'{x:.3f}' for x in bare)})"
     )
-    print(f"logging adds {added:.3f} s = {100 * added / total:.1f}% of the total")
-    print(f"real-time factor: {args.duration / total:.1f}x")
+    share = added / total
+    print(f"logging adds {added:.3f} s = {100 * share:.1f}% of the total ({mode})")
+    print(f"{mode}: real-time factor: {args.duration / total:.1f}x")
+    per_second = float(np.median(m["marginal"]))
     print(
-        f"per simulated second ({half:g} s runs against {args.duration:g} s, fixed costs "
-        f"removed): pipeline / raw stepping {np.median(marginal):.2f} (median of "
-        f"{', '.join(f'{x:.2f}' for x in marginal)})"
+        f"{mode}: per simulated second ({half:g} s runs against {args.duration:g} s, fixed "
+        f"costs removed): pipeline / raw stepping {per_second:.2f} (median of "
+        f"{', '.join(f'{x:.2f}' for x in m['marginal'])})"
     )
-    for kind, size in sizes.items():
-        print(f"file {kind}: {size / 1e6:.2f} MB")
+    for kind, size in m["sizes"].items():
+        print(f"file {kind}: {size / 1e6:.2f} MB ({mode})")
+    target = TARGETS[mode]
+    print(
+        f"{mode}: target pipeline <= {target['ratio']:g} x raw stepping per simulated second: "
+        f"{per_second:.2f} {_verdict(per_second <= target['ratio'])}"
+    )
+    if "logging" in target:
+        print(
+            f"{mode}: target logging <= {100 * target['logging']:.0f}% of the total: "
+            f"{100 * share:.1f}% {_verdict(share <= target['logging'])}"
+        )
 
+
+TARGETS = {
+    "servo": {"ratio": 1.3, "logging": 0.15},  # issues #6 and #10
+    "model": {"ratio": 2.0},  # issue #8
+}
+"""The speed targets each control mode is measured against."""
+MEMORY_TARGET_MB = 400.0
+"""Peak resident memory of a 60 s default trot with its logs (issue #6) [MB]."""
+
+
+def bench(args: argparse.Namespace) -> int:
+    """The benchmark itself (figures printed as they are measured)."""
+    model = model_mod.load_scene()
+    print(f"model: {model.nq} qpos, {model.nv} dof, timestep {model.opt.timestep * 1e3:.2f} ms")
+    t = time.perf_counter()
+    import rerun  # noqa: F401 - a once-per-process cost, not one of the run's stages
+
+    print(f"import rerun-sdk: {time.perf_counter() - t:.3f} s (once per process, not counted)")
+    modes = ("model", "servo") if args.mode == "both" else (args.mode,)
+    results = {}
+    for mode in modes:
+        results[mode] = measure(mode, args)
+        report(mode, results[mode], args)
     if not args.skip_memory:
         peak = peak_memory()
-        print(f"peak resident memory, 60 s trot (run_trot.py in a new process): {peak:.0f} MB")
+        print(
+            f"peak resident memory, 60 s trot (run_trot.py in a new process): {peak:.0f} MB; "
+            f"target < {MEMORY_TARGET_MB:.0f} MB {_verdict(peak < MEMORY_TARGET_MB)}"
+        )
 
     if not args.skip_sweep:
         from quadsim.sweep import Axis, SweepSpec, run_sweep
@@ -204,7 +285,8 @@ def bench(args: argparse.Namespace) -> int:
             f"(min {min(ratios):.2f}, max {max(ratios):.2f})"
         )
 
-    print(f"pipeline/raw ratio: {ratio:.2f} (median of the paired ratios)")
+    last = modes[-1]
+    print(f"pipeline/raw ratio: {results[last]['ratio']:.2f} (median of the paired ratios, {last})")
     return 0
 
 

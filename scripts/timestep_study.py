@@ -4,6 +4,7 @@ Runs the 8 s trot at each step, halving from --largest down to --smallest, and p
 change over joints of peak, p95 and RMS between each step and half of it, and against the
 smallest step.
     python scripts/timestep_study.py [--largest 1e-3] [--smallest 3.125e-5] [--params FILE]
+        [--control model|servo]
 """
 
 from __future__ import annotations
@@ -23,6 +24,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--smallest", type=float, default=3.125e-5, help="smallest step [s]")
     parser.add_argument("--duration", type=float, default=8.0, help="simulated time [s]")
     parser.add_argument("--params", type=Path, default=None, help="robot parameters (TOML)")
+    parser.add_argument(
+        "--control",
+        choices=("model", "servo"),
+        default=None,
+        help="control mode (default: the trot's, model)",
+    )
 
     def job(args: argparse.Namespace) -> int:
         from quadsim import timestep
@@ -42,7 +49,7 @@ def main(argv: list[str] | None = None) -> int:
             steps.append(steps[-1] / 2)
         runs = []
         for dt in steps:
-            runs.append(timestep.run_at(dt, params, duration=args.duration))
+            runs.append(timestep.run_at(dt, params, duration=args.duration, mode=args.control))
             r = runs[-1]
             print(
                 f"{dt * 1e6:9.3f} us: {r.steps_per_second:8,.0f} steps/s, "

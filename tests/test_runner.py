@@ -157,6 +157,9 @@ def test_bench_prints_its_figures(load_script, capsys):
     assert float(ratio.group(1)) > 1.0
     assert any(line.startswith("logging adds") for line in lines)
     assert any(line.startswith("file mcap:") for line in lines)
+    verdicts = [line for line in lines if ": target " in line]
+    assert {line.split(":")[0] for line in verdicts} == {"model", "servo"}
+    assert all(line.endswith(("PASS", "FAIL")) for line in verdicts)
     for bad, name in ((["--duration", "0.5"], "--duration"), (["--pairs", "0"], "--pairs")):
         assert bench.main(bad) == 2
         err = capsys.readouterr().err
