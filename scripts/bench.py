@@ -18,6 +18,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import daqp
 import mujoco
 import numpy as np
 from mujoco import rollout
@@ -26,7 +27,7 @@ from quadsim import gait as gait_mod
 from quadsim import model as model_mod
 from quadsim import runner, sim
 from quadsim.cli import ArgumentParser, run_cli
-from quadsim.control.model_controller import stand_pose
+from quadsim.control.model_controller import ModelController, stand_pose
 from quadsim.locomotion import ACTUATION
 from quadsim.params import REPO_ROOT, load_params
 
@@ -83,6 +84,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, default=20.0)
     parser.add_argument("--skip-memory", action="store_true")
     parser.add_argument("--skip-sweep", action="store_true")
+    parser.add_argument("--qp", action="store_true", help="also time the stance-force QP solvers")
     parser.add_argument(
         "--mode",
         choices=("both", "model", "servo"),
@@ -234,6 +236,73 @@ def report(mode: str, m: dict, args: argparse.Namespace) -> None:
         )
 
 
+def qp_solvers(ticks: int = 2000) -> None:
+    """DAQP against quadprog on the stance-force QPs of a steady model-controlled trot.
+
+    quadprog (``pip install quadprog``) is not a dependency; without it only DAQP is timed.
+    """
+    gait = gait_mod.load_gait("trot")
+    scene = model_mod.load_scene(actuation="torque")
+    data = mujoco.MjData(scene)
+    data.qpos[:] = stand_pose(scene, gait, load_params().leg.foot_radius)
+    mujoco.mj_forward(scene, data)
+    ctrl = ModelController(gait)
+    ctrl.reset(scene, data)
+    problems = []
+    for k in range(ticks):
+        mujoco.mj_step1(scene, data)
+        data.ctrl[:] = ctrl.compute(k * 0.002, data)
+        mujoco.mj_step2(scene, data)
+        for _ in range(3):
+            mujoco.mj_step(scene, data)
+        qp = ctrl.qp
+        if k * 0.002 > gait.start_time + 1.0 and k % 5 == 0:
+            problems.append(
+                (
+                    qp.h.copy(),
+                    qp.g.copy(),
+                    qp.upper.copy(),
+                    qp.lower.copy(),
+                    qp.sense.copy(),
+                    qp.f.copy(),
+                )
+            )
+    cons = ctrl.qp.constraints
+    t = time.perf_counter()
+    for h, g, up, lo, sense, _ in problems:
+        daqp.solve(h, g, cons, up, lo, sense)
+    t_daqp = (time.perf_counter() - t) / len(problems)
+    line = f"stance-force QP ({len(problems)} of a trot): DAQP {t_daqp * 1e6:.1f} us a solve"
+    try:
+        import quadprog
+    except ImportError:
+        print(line + "; quadprog not installed (pip install quadprog to compare)")
+        return
+    solved, worst, t = 0, 0.0, time.perf_counter()
+    for h, g, up, lo, sense, f in problems:
+        # quadprog: min x'Gx/2 - a'x subject to C'x >= b, the first meq rows equalities.
+        eq = [np.eye(12)[k] for k in range(12) if sense[k] == 5]
+        rows, b = list(eq), [0.0] * len(eq)
+        for r in range(cons.shape[0]):
+            if up[12 + r] < 1e29:
+                rows.append(-cons[r])
+                b.append(-up[12 + r])
+            if lo[12 + r] > -1e29 and lo[12 + r] != up[12 + r]:
+                rows.append(cons[r])
+                b.append(lo[12 + r])
+        try:
+            x = quadprog.solve_qp(h, -g, np.array(rows).T, np.array(b), len(eq))[0]
+        except ValueError:  # its dual method rejects the degenerate ramp bounds
+            continue
+        solved += 1
+        worst = max(worst, float(np.abs(x - f).max()))
+    t_qp = (time.perf_counter() - t) / len(problems)
+    print(
+        f"{line}; quadprog {t_qp * 1e6:.1f} us (solved {solved} of {len(problems)}, "
+        f"largest difference {worst:.1e} N)"
+    )
+
+
 TARGETS = {
     "servo": {"ratio": 1.3, "logging": 0.15},  # issues #6 and #10
     "model": {"ratio": 2.0},  # issue #8
@@ -251,6 +320,8 @@ def bench(args: argparse.Namespace) -> int:
     import rerun  # noqa: F401 - a once-per-process cost, not one of the run's stages
 
     print(f"import rerun-sdk: {time.perf_counter() - t:.3f} s (once per process, not counted)")
+    if args.qp:
+        qp_solvers()
     modes = ("model", "servo") if args.mode == "both" else (args.mode,)
     results = {}
     for mode in modes:
