@@ -49,18 +49,19 @@ class JointStats:
 def joint_stats(rec: Record, window: slice | None = None) -> dict[str, JointStats]:
     """Per-joint torque envelope over ``window`` (default: the steady gait)."""
     w = gait_window(rec) if window is None else window
-    tau = np.abs(rec.torque[w])
     stance = rec.stance[w]
     out = {}
+    # One joint at a time: a minute's record is 120 000 rows, and whole-array temporaries
+    # would add tens of MB to the run's peak memory (issue #6: under 400 MB).
     for j, name in enumerate(JOINTS):
-        leg = j // 3
-        st = stance[:, leg]
+        st = stance[:, j // 3]
+        tau = np.abs(rec.torque[w, j])
         out[name] = JointStats(
-            peak=float(tau[:, j].max()),
-            p95=float(np.percentile(tau[:, j], 95)),
-            rms=float(np.sqrt(np.mean(rec.torque[w][:, j] ** 2))),
-            support_mean_abs=float(tau[st, j].mean()) if st.any() else float("nan"),
-            swing_mean_abs=float(tau[~st, j].mean()) if (~st).any() else float("nan"),
+            peak=float(tau.max()),
+            p95=float(np.percentile(tau, 95)),
+            rms=float(np.sqrt(np.mean(tau**2))),
+            support_mean_abs=float(tau[st].mean()) if st.any() else float("nan"),
+            swing_mean_abs=float(tau[~st].mean()) if (~st).any() else float("nan"),
         )
     return out
 
@@ -109,7 +110,7 @@ def summary(rec: Record, mass: float) -> dict:
     w = gait_window(rec)
     roll, pitch = roll_pitch(rec)
     stats = joint_stats(rec, w)
-    power = np.abs(mechanical_power(rec)[w])
+    peak_power = [float(np.abs(rec.torque[w, j] * rec.qd[w, j]).max()) for j in range(12)]
     speed = mean_speed(rec, w)
     track = np.degrees(tracking_rms(rec, w))
     warnings = []
@@ -157,7 +158,7 @@ def summary(rec: Record, mass: float) -> dict:
                 "swing_mean_abs_Nm": s.swing_mean_abs,
                 "tracking_rms_deg": float(np.degrees(tracking_rms(rec, w)[j])),
                 "peak_speed_radps": float(np.abs(rec.qd[w][:, j]).max()),
-                "peak_power_W": float(power[:, j].max()),
+                "peak_power_W": peak_power[j],
             }
             for j, (name, s) in enumerate(stats.items())
         },

@@ -423,43 +423,53 @@ ACTUATIONS: tuple[str, ...] = ("servo", "torque")
 'torque' (motors commanded in N m by a controller, quadsim.control)."""
 
 
-def torque_driven(spec: mujoco.MjSpec) -> mujoco.MjSpec:
-    """Turn a quadsim spec's position servos into torque motors, in place.
+def torque_driven(model: mujoco.MjModel) -> mujoco.MjModel:
+    """Turn a compiled quadsim model's position servos into torque motors, in place.
 
-    Each actuator becomes a ``motor`` (force = ctrl, gear 1) whose control and force ranges are
+    Each actuator becomes a motor (force = ctrl, gear 1) whose control and force ranges are
     the servo's force range, i.e. the drive's torque limit (``servo.torque_limit``): a torque
     the controller asks beyond it is clamped by MuJoCo and the ``jointactuatorfrc`` sensor
-    reports the torque applied. Each joint's armature is set back to its rotor share alone
-    (the ``quadsim_rotor_inertia`` numeric): the servo damping's numerical armature
-    (``SimOptions.consistent_damping``) has no place without a servo.
+    reports the torque applied. Each joint's armature goes back to its rotor share alone (the
+    ``quadsim_rotor_inertia`` numeric): the servo damping's numerical armature
+    (``SimOptions.consistent_damping``) has no place without a servo. The compiled model is
+    edited rather than its MjSpec: a spec of the scene costs some 50 MB of memory that a 60 s
+    run cannot spare (issue #6: under 400 MB).
 
     Args:
-      spec: A spec built by :func:`build` or read from ``models/scene.xml``.
+      model: A model compiled from ``models/scene.xml`` or :func:`compile_scene`.
 
     Returns:
-      The same spec.
+      The same model.
 
     Raises:
-      ConfigError: The spec is not a quadsim robot (no rotor numeric or missing actuators).
+      ConfigError: The model is not a quadsim robot (no rotor numeric or missing actuators).
     """
-    rotor = None
-    for numeric in spec.numerics:
-        if numeric.name == ROTOR_NUMERIC:
-            rotor = list(numeric.data)
-    if rotor is None or len(rotor) != len(JOINTS):
-        raise ConfigError(f"spec has no {ROTOR_NUMERIC!r} numeric of {len(JOINTS)} values")
+    if not has_rotor_numeric(model):
+        raise ConfigError(f"model has no {ROTOR_NUMERIC!r} numeric; build it with quadsim")
+    rotor = rotor_inertia(model)
     for k, name in enumerate(JOINTS):
-        act = spec.actuator(name)
-        if act is None:
-            raise ConfigError(f"spec has no actuator {name!r}; build it with quadsim")
-        limit = float(act.forcerange[1])
-        act.set_to_motor()
-        act.ctrlrange = [-limit, limit]
-        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
-        act.forcerange = [-limit, limit]
-        act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
-        spec.joint(name).armature = rotor[k]
-    return spec
+        try:
+            act = model.actuator(name).id
+        except KeyError:
+            raise ConfigError(f"model has no actuator {name!r}; build it with quadsim") from None
+        limit = float(model.actuator_forcerange[act, 1])
+        model.actuator_gaintype[act] = mujoco.mjtGain.mjGAIN_FIXED
+        model.actuator_biastype[act] = mujoco.mjtBias.mjBIAS_NONE
+        model.actuator_gainprm[act, :] = 0.0
+        model.actuator_gainprm[act, 0] = 1.0
+        model.actuator_biasprm[act, :] = 0.0
+        model.actuator_gear[act, :] = 0.0
+        model.actuator_gear[act, 0] = 1.0
+        model.actuator_ctrlrange[act] = (-limit, limit)
+        model.actuator_ctrllimited[act] = 1
+        model.actuator_forcerange[act] = (-limit, limit)
+        model.actuator_forcelimited[act] = 1
+        model.actuator_ctrlspec[act] = 0  # what MjSpec's set_to_motor sets
+        model.dof_armature[model.joint(name).dofadr[0]] = rotor[k]
+    # The constants the compiler derives from the armature (dof_invweight0, which scales the
+    # contacts' regularisation, actuator_acc0, ...) as a compile of the edited spec gives them.
+    mujoco.mj_setConst(model, mujoco.MjData(model))
+    return model
 
 
 def compile_scene(params: RobotParams | None = None, actuation: str = "servo") -> mujoco.MjModel:
@@ -470,8 +480,8 @@ def compile_scene(params: RobotParams | None = None, actuation: str = "servo") -
       actuation: One of :data:`ACTUATIONS`.
     """
     _check_actuation(actuation)
-    spec = scene_spec(build(params))
-    return (torque_driven(spec) if actuation == "torque" else spec).compile()
+    model = scene_spec(build(params)).compile()
+    return torque_driven(model) if actuation == "torque" else model
 
 
 def _check_actuation(actuation: str) -> None:
@@ -583,13 +593,12 @@ def load_scene(path: str | Path | None = None, actuation: str = "servo") -> mujo
 
     Args:
       path: Scene file (default ``models/scene.xml``).
-      actuation: One of :data:`ACTUATIONS`; 'torque' edits the servos into motors with
-        :func:`torque_driven` before compiling.
+      actuation: One of :data:`ACTUATIONS`; 'torque' turns the servos into motors with
+        :func:`torque_driven`.
     """
     _check_actuation(actuation)
     path = Path(path) if path is not None else MODELS_DIR / SCENE_FILE
     if not path.is_file():
         raise ConfigError(f"model file {path} does not exist; run scripts/build_model.py")
-    if actuation == "servo":
-        return mujoco.MjModel.from_xml_path(str(path))
-    return torque_driven(mujoco.MjSpec.from_file(str(path))).compile()
+    model = mujoco.MjModel.from_xml_path(str(path))
+    return torque_driven(model) if actuation == "torque" else model

@@ -70,9 +70,13 @@ def change(coarse: EnvelopeRun, fine: EnvelopeRun) -> dict[str, float]:
 
 
 def envelope_change(
-    timestep: float, params: RobotParams | None = None, duration: float = 8.0
+    timestep: float,
+    params: RobotParams | None = None,
+    duration: float = 8.0,
+    mode: str | None = None,
 ) -> dict[str, float]:
     """Worst relative change of the envelope from ``timestep`` to half of it [-]."""
     return change(
-        run_at(timestep, params, duration=duration), run_at(timestep / 2, params, duration=duration)
+        run_at(timestep, params, duration=duration, mode=mode),
+        run_at(timestep / 2, params, duration=duration, mode=mode),
     )

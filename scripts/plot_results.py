@@ -70,14 +70,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=REPO_ROOT / "docs" / "figures")
 
     def job(args: argparse.Namespace) -> int:
-        from quadsim import gait, model, sim
+        from quadsim import gait, locomotion, model, sim
+        from quadsim.params import load_params
 
         args.out.mkdir(parents=True, exist_ok=True)
         scene = model.load_scene()
         g = gait.load_gait("trot")
-        rec = sim.run(scene, g, 6.0)
+        torque_scene = model.load_scene(actuation=locomotion.ACTUATION[g.control.mode])
+        rec = locomotion.run_gait(torque_scene, g, 6.0, load_params())
         t0 = g.start_time + (g.ramp_cycles + 1) * g.period
-        written = plot(rec, args.out, "", (t0, t0 + 2.0), " (default trot)")
+        written = plot(
+            rec, args.out, "", (t0, t0 + 2.0), f" (default trot, {g.control.mode} control)"
+        )
         gp = gait.load_gait("trot_paper")
         rec_p = sim.run(scene, gp, 3.0)
         t1 = gp.start_time + gp.ramp_cycles * gp.period

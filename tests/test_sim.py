@@ -179,7 +179,13 @@ def test_fine_params_file_holds_the_fine_timestep():
     "(p95), 1.4% (RMS) at half the step; it holds from 62.5 us down (docs/performance.md)",
 )
 def test_timestep_envelope_within_2_percent_of_half_step(params):
-    worst = timestep.envelope_change(params.sim.timestep, params)
+    worst = timestep.envelope_change(params.sim.timestep, params, mode="servo")
+    assert max(worst.values()) <= 0.02, worst
+
+
+def test_model_controlled_envelope_within_2_percent_of_half_step(params):
+    """Under the model controller the design step is converged (docs/control.md: 0.3%)."""
+    worst = timestep.envelope_change(params.sim.timestep, params, mode="model")
     assert max(worst.values()) <= 0.02, worst
 
 

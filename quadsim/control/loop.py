@@ -122,6 +122,8 @@ def run(
     per_chunk = max(1, int(round(chunk_seconds / (sub * dt)))) * sub
     time = np.arange(nstep) * dt
     out = record_buffers(time[::record_every])
+    # A motor's sensor is the torque applied: one array serves both fields (12 MB a minute).
+    out["torque_sensor"] = out["torque"]
     trunk_half = float(model.geom("trunk_collision").size[2])
     min_height = trunk_half + 0.01 if check_fall else -np.inf
 
@@ -217,7 +219,6 @@ def run(
             rows = rows[np.isfinite(sens[rows - start]).all(axis=1)]
         k0, k1 = filled, filled + rows.size
         store_sensors(out, k0, sens[rows - start], layout)
-        out["torque"][k0:k1] = out["torque_sensor"][k0:k1]
         ticks = (rows - start) // sub
         out["stance"][k0:k1] = tick_stance[ticks]
         out["phase"][k0:k1] = tick_phase[ticks]
