@@ -30,6 +30,17 @@ def smoothstep5(u: float) -> tuple[float, float]:
 
 
 @njit(cache=True)
+def _matvec(m: np.ndarray, v: np.ndarray, out: np.ndarray, transpose: bool = False) -> None:
+    """Write m v (or m^T v) into out; numba's ``@`` would need SciPy's BLAS."""
+    rows, cols = (m.shape[1], m.shape[0]) if transpose else (m.shape[0], m.shape[1])
+    for r in range(rows):
+        s = 0.0
+        for c in range(cols):
+            s += (m[c, r] if transpose else m[r, c]) * v[c]
+        out[r] = s
+
+
+@njit(cache=True)
 def schedule(
     t: float,
     touch: np.ndarray,
@@ -190,18 +201,26 @@ def wrench(
         out[a] = mass * (acc + (gravity if a == 2 else 0.0))
     # Attitude error of a level trunk heading along x: vee(R^T - R) / 2, world frame.
     err = (rot[1, 2] - rot[2, 1], rot[2, 0] - rot[0, 2], rot[0, 1] - rot[1, 0])
-    omega = rot @ omega_body
+    omega = np.empty(3)
+    _matvec(rot, omega_body, omega)
     alpha = np.empty(3)
     for a in range(3):
         alpha[a] = 0.5 * kp_r[a] * err[a] - kd_r[a] * omega[a]
-    out[3:6] = rot @ (inertia @ (rot.T @ alpha))
+    # R I R^T alpha: the body-frame inertia turned into the world frame.
+    body, turned = np.empty(3), np.empty(3)
+    _matvec(rot, alpha, body, True)
+    _matvec(inertia, body, turned)
+    moment = np.empty(3)
+    _matvec(rot, turned, moment)
+    out[3], out[4], out[5] = moment[0], moment[1], moment[2]
     for i in range(4):
         if stance[i]:
             continue
         local = np.empty(3)
         for a in range(3):
             local[a] = ref[i, 15 + a] + hips[i, a]
-        arm = rot @ local
+        arm = np.empty(3)
+        _matvec(rot, local, arm)
         f0, f1, f2 = leg_mass * ref[i, 18], leg_mass * ref[i, 19], leg_mass * ref[i, 20]
         r0, r1, r2 = arm[0] + pos[0] - com[0], arm[1] + pos[1] - com[1], arm[2] + pos[2] - com[2]
         out[0] += f0
@@ -289,7 +308,8 @@ def torques(
     The swing path's end follows the current foothold (``shift`` from the planned one,
     blended in with the path's own smoothstep); ``foot_ref`` receives the targets.
     """
-    vf = jac @ qvel
+    vf = np.empty(12)
+    _matvec(jac, qvel, vf)
     force = np.empty(12)
     for i in range(4):
         u = min(max((t - t_lo[i]) / flight, 0.0), 1.0)
