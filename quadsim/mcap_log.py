@@ -1,13 +1,23 @@
-"""MCAP logs of a run: JSON messages with JSON schemas, zstd chunks, for Foxglove and friends.
+"""MCAP logs of a run, written as rosbag2 writes them: ROS 2 messages in CDR, zstd chunks.
 
-Channels (one message per recorded sample on each, ``log_time`` = simulated time in ns):
+Profile ``ros2``, message encoding ``cdr``, schema encoding ``ros2msg`` with the complete
+definitions embedded (:mod:`quadsim.cdr`), so Foxglove, PlotJuggler, Rerun (``rerun mcap
+convert``), rosbags and ``ros2 bag`` read the file as a bag. Channels, one message per recorded
+sample on each (header stamp and ``log_time`` = simulated time):
 
-* ``/joint_states``: ``name``, ``position`` [rad], ``velocity`` [rad/s], ``effort`` [N m], the
-  field names of ROS ``sensor_msgs/JointState``, so ``/joint_states.effort[i]`` plots as usual;
-* ``/foot_contacts``: ``name`` (legs), ``normal_force`` [N], ``in_contact``;
-* ``/gait_phase``: ``name`` (legs), ``stance``, ``phase`` [0-1];
-* ``/trunk``: ``position`` [m], ``orientation`` (w, x, y, z), ``linear_velocity`` [m/s],
-  ``angular_velocity`` [rad/s], world frame.
+* ``/joint_states`` ``sensor_msgs/msg/JointState``: ``name`` (``JOINTS``), ``position``
+  [rad], ``velocity`` [rad/s], ``effort`` = the driving torque [N m];
+* ``/tf`` ``tf2_msgs/msg/TFMessage``: the trunk in ``world`` and every leg link in its parent
+  (``trunk`` -> ``<leg>_housing`` -> ``<leg>_thigh`` -> ``<leg>_calf``), the URDF's frames;
+* ``/odom`` ``nav_msgs/msg/Odometry``: the trunk's pose in ``world`` and its twist in the
+  trunk frame (``child_frame_id``), as ROS defines it;
+* ``/foot_contacts`` ``quadsim_msgs/msg/FootContacts``: ``name`` (legs), ``normal_force``
+  [N], ``in_contact``;
+* ``/gait_phase`` ``quadsim_msgs/msg/GaitPhase``: ``name`` (legs), ``stance``, ``phase``;
+
+and once, at the first sample's time, ``/tf_static`` (each ``<leg>_foot`` in its calf) and
+``/robot_description`` ``std_msgs/msg/String`` (the URDF, ``quadsim.urdf``). Inside every chunk
+the messages are in log-time order (per sample: the five channels in the order above).
 
 The writer streams: :meth:`McapLog.write` takes each simulated chunk and writes it to disk as
 one zstd MCAP chunk, so a run killed by a signal leaves a file readable up to the last
@@ -18,7 +28,6 @@ run failed.
 
 from __future__ import annotations
 
-import json
 import os
 import struct
 import zlib
@@ -27,7 +36,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import orjson
 import zstandard
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
@@ -45,114 +53,191 @@ from mcap.records import (
     Statistics,
     SummaryOffset,
 )
-from mcap.well_known import MessageEncoding, SchemaEncoding
+from mcap.well_known import MessageEncoding
 from mcap.writer import MCAP0_MAGIC
 
+from quadsim import cdr
 from quadsim.errors import QuadsimError, SimulationError
 from quadsim.params import JOINTS, LEGS
 from quadsim.sim import Record
 
-_NUM_ARRAY = {"type": "array", "items": {"type": "number"}}
-_BOOL_ARRAY = {"type": "array", "items": {"type": "boolean"}}
-_STR_ARRAY = {"type": "array", "items": {"type": "string"}}
+_STATIC_QOS = (
+    "- history: 1\n  depth: 1\n  reliability: 1\n  durability: 1\n  deadline:\n"
+    "    sec: 2147483647\n    nsec: 4294967295\n  lifespan:\n    sec: 2147483647\n"
+    "    nsec: 4294967295\n  liveliness: 1\n  liveliness_lease_duration:\n"
+    "    sec: 2147483647\n    nsec: 4294967295\n  avoid_ros_namespace_conventions: false\n"
+)
+"""The QoS rosbag2 records for a latched topic (transient local): a late subscriber of the
+replay still gets /tf_static and /robot_description."""
 
-
-def _schema(title: str, props: dict[str, Any]) -> bytes:
-    return json.dumps(
-        {
-            "$schema": "https://json-schema.org/draft/2020-12/schema",
-            "title": title,
-            "type": "object",
-            "properties": props,
-            "required": sorted(props),
-        },
-        sort_keys=True,
-    ).encode()
-
-
-SCHEMAS: dict[str, tuple[str, bytes]] = {
-    "/joint_states": (
-        "quadsim.JointState",
-        _schema(
-            "quadsim.JointState",
-            {
-                "name": _STR_ARRAY,
-                "position": _NUM_ARRAY,
-                "velocity": _NUM_ARRAY,
-                "effort": _NUM_ARRAY,
-            },
-        ),
-    ),
-    "/foot_contacts": (
-        "quadsim.FootContacts",
-        _schema(
-            "quadsim.FootContacts",
-            {"name": _STR_ARRAY, "normal_force": _NUM_ARRAY, "in_contact": _BOOL_ARRAY},
-        ),
-    ),
-    "/gait_phase": (
-        "quadsim.GaitPhase",
-        _schema(
-            "quadsim.GaitPhase", {"name": _STR_ARRAY, "stance": _BOOL_ARRAY, "phase": _NUM_ARRAY}
-        ),
-    ),
-    "/trunk": (
-        "quadsim.Trunk",
-        _schema(
-            "quadsim.Trunk",
-            {
-                "position": _NUM_ARRAY,
-                "orientation": _NUM_ARRAY,
-                "linear_velocity": _NUM_ARRAY,
-                "angular_velocity": _NUM_ARRAY,
-            },
-        ),
-    ),
+TOPICS: tuple[str, ...] = ("/joint_states", "/tf", "/odom", "/foot_contacts", "/gait_phase")
+"""The channels with one message per sample, in their order inside each sample."""
+STATIC_TOPICS: tuple[str, ...] = ("/tf_static", "/robot_description")
+"""The channels with one message, at the start."""
+TYPES: dict[str, str] = {
+    "/joint_states": "sensor_msgs/msg/JointState",
+    "/tf": "tf2_msgs/msg/TFMessage",
+    "/odom": "nav_msgs/msg/Odometry",
+    "/foot_contacts": "quadsim_msgs/msg/FootContacts",
+    "/gait_phase": "quadsim_msgs/msg/GaitPhase",
+    "/tf_static": "tf2_msgs/msg/TFMessage",
+    "/robot_description": "std_msgs/msg/String",
 }
-TOPICS = tuple(SCHEMAS)
+"""Message type of every channel."""
+
+WORLD_FRAME = "world"
+"""The fixed frame (REP 103: x forward, y left, z up at the start)."""
+_LINKS = ("housing", "thigh", "calf")
+_AXES = ("x", "y", "y")  # abduction about x, hip and knee about y
+
+
+def _frames() -> list[tuple[str, str]]:
+    """(parent, child) of every moving frame of /tf, in message order."""
+    out = [(WORLD_FRAME, "trunk")]
+    for leg in LEGS:
+        parent = "trunk"
+        for link in _LINKS:
+            out.append((parent, f"{leg}_{link}"))
+            parent = f"{leg}_{link}"
+    return out
+
+
+FRAMES = _frames()
+
+
+def _layouts() -> dict[str, cdr.Message]:
+    js = cdr.Layout().header("").strings(JOINTS)
+    js.float64("position", 12).float64("velocity", 12).float64("effort", 12)
+    tf = cdr.Layout().count(len(FRAMES))
+    for i, (parent, child) in enumerate(FRAMES):
+        tf.header(parent, prefix=f"t{i}_").string(child)
+        tf.float64_fixed(f"t{i}_translation", 3).float64_fixed(f"t{i}_rotation", 4)
+    odom = cdr.Layout().header(WORLD_FRAME).string("trunk")
+    odom.float64_fixed("position", 3).float64_fixed("orientation", 4)
+    odom.float64_fixed("pose_covariance", 36)
+    odom.float64_fixed("linear", 3).float64_fixed("angular", 3)
+    odom.float64_fixed("twist_covariance", 36)
+    fc = cdr.Layout().header("").strings(LEGS).float64("normal_force", 4).bools("in_contact", 4)
+    gp = cdr.Layout().header("").strings(LEGS).bools("stance", 4).float64("phase", 4)
+    layouts = {"/joint_states": js, "/tf": tf, "/odom": odom, "/foot_contacts": fc}
+    layouts["/gait_phase"] = gp
+    return {topic: cdr.Message.of(TYPES[topic], lay) for topic, lay in layouts.items()}
+
+
+MESSAGES = _layouts()
+"""The fixed CDR layout of each per-sample channel."""
+
+
+def _quat_xyzw(wxyz: np.ndarray) -> np.ndarray:
+    """MuJoCo's (w, x, y, z) as ROS's (x, y, z, w)."""
+    return wxyz[..., [1, 2, 3, 0]]
+
+
+def _rotate_to_body(quat_wxyz: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """R^T v for each row: a world-frame vector in the body frame of (w, x, y, z)."""
+    w, x, y, z = quat_wxyz.T
+    qv = np.stack([x, y, z], axis=1)
+    # R^T v = v + 2 w (v x q) + 2 q x (q x v) with q the vector part (conjugate rotation).
+    t = 2.0 * np.cross(-qv, v)
+    return v + w[:, None] * t + np.cross(-qv, t)
+
+
+def _rotate_to_world(quat_wxyz: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """R v for each row."""
+    w, x, y, z = quat_wxyz.T
+    qv = np.stack([x, y, z], axis=1)
+    t = 2.0 * np.cross(qv, v)
+    return v + w[:, None] * t + np.cross(qv, t)
 
 
 @dataclass(frozen=True)
-class _Topic:
-    """How one channel's JSON message is laid out."""
+class LinkOffsets:
+    """Where each leg link's frame sits in its parent's (the URDF's joint origins) [m]."""
 
-    name: str
-    """Topic, e.g. ``/joint_states``."""
-    names: tuple[str, ...] | None
-    """The constant ``name`` array of every message (joints or legs), or None."""
-    fields: tuple[tuple[str, str], ...]
-    """(JSON key, Record attribute) of each array field, in message order."""
+    hip: np.ndarray
+    """Abduction axis origin of each leg in the trunk frame, shape (4, 3)."""
+    thigh: np.ndarray
+    """Thigh frame in the housing frame, shape (4, 3)."""
+    calf: np.ndarray
+    """Calf frame in the thigh frame, shape (4, 3)."""
+    foot: np.ndarray
+    """Foot site in the calf frame, shape (4, 3)."""
 
-    @property
-    def separators(self) -> tuple[bytes, ...]:
-        """The constant text around the field rows: ``len(fields) + 1`` pieces."""
-        keys = [key.encode() for key, _ in self.fields]
-        head = b"{" + (b'"name":' + orjson.dumps(list(self.names)) + b"," if self.names else b"")
-        seps = [head + b'"' + keys[0] + b'":[']
-        seps += [b'],"' + key + b'":[' for key in keys[1:]]
-        return (*seps, b"]}")
+    @classmethod
+    def of(cls, model) -> LinkOffsets:
+        """Read from a compiled quadsim model."""
+
+        def pos(fmt: str, site: bool = False) -> np.ndarray:
+            get = model.site if site else model.body
+            return np.array([get(fmt.format(leg)).pos for leg in LEGS], dtype=float)
+
+        return cls(pos("{}_housing"), pos("{}_thigh"), pos("{}_calf"), pos("{}_foot", site=True))
 
 
-_TOPICS = (
-    _Topic(
-        "/joint_states",
-        JOINTS,
-        (("position", "q"), ("velocity", "qd"), ("effort", "torque")),
-    ),
-    _Topic("/foot_contacts", LEGS, (("normal_force", "foot_force"), ("in_contact", "contact"))),
-    _Topic("/gait_phase", LEGS, (("stance", "stance"), ("phase", "phase"))),
-    _Topic(
-        "/trunk",
-        None,
-        (
-            ("position", "trunk_pos"),
-            ("orientation", "trunk_quat"),
-            ("linear_velocity", "trunk_linvel"),
-            ("angular_velocity", "trunk_angvel"),
-        ),
-    ),
-)
-assert tuple(t.name for t in _TOPICS) == TOPICS
+def _encode(rec: Record, stamps: np.ndarray, links: LinkOffsets) -> list[np.ndarray]:
+    """The five per-sample messages of every sample, each (n, size) uint8, TOPICS order."""
+    n = len(rec)
+    out = []
+    m = MESSAGES["/joint_states"]
+    a = m.empty(n)
+    m.stamp(a, stamps)
+    a["position"], a["velocity"], a["effort"] = rec.q, rec.qd, rec.torque
+    out.append(a)
+    m = MESSAGES["/tf"]
+    a = m.empty(n)
+    half = 0.5 * rec.q
+    c, s = np.cos(half), np.sin(half)
+    for i in range(len(FRAMES)):
+        m.stamp(a, stamps, prefix=f"t{i}_stamp_")
+    a["t0_translation"] = rec.trunk_pos
+    a["t0_rotation"] = _quat_xyzw(rec.trunk_quat)
+    k = 1
+    for leg in range(4):
+        for j, (axis, offset) in enumerate(
+            zip(_AXES, (links.hip, links.thigh, links.calf), strict=True)
+        ):
+            col = 3 * leg + j
+            a[f"t{k}_translation"] = offset[leg]
+            rot = np.zeros((n, 4))
+            rot[:, 0 if axis == "x" else 1] = s[:, col]
+            rot[:, 3] = c[:, col]
+            a[f"t{k}_rotation"] = rot
+            k += 1
+    out.append(a)
+    m = MESSAGES["/odom"]
+    a = m.empty(n)
+    m.stamp(a, stamps)
+    a["position"], a["orientation"] = rec.trunk_pos, _quat_xyzw(rec.trunk_quat)
+    a["linear"] = _rotate_to_body(rec.trunk_quat, rec.trunk_linvel)
+    a["angular"] = _rotate_to_body(rec.trunk_quat, rec.trunk_angvel)
+    out.append(a)
+    m = MESSAGES["/foot_contacts"]
+    a = m.empty(n)
+    m.stamp(a, stamps)
+    a["normal_force"], a["in_contact"] = rec.foot_force, rec.contact
+    out.append(a)
+    m = MESSAGES["/gait_phase"]
+    a = m.empty(n)
+    m.stamp(a, stamps)
+    a["stance"], a["phase"] = rec.stance, rec.phase
+    out.append(a)
+    return [x.view(np.uint8).reshape(n, -1) for x in out]
+
+
+def static_messages(links: LinkOffsets, urdf: str, stamp: int) -> dict[str, bytes]:
+    """The /tf_static and /robot_description messages (CDR) at ``stamp`` [ns]."""
+    lay = cdr.Layout().count(4)
+    for i, leg in enumerate(LEGS):
+        lay.header(f"{leg}_calf", prefix=f"t{i}_").string(f"{leg}_foot")
+        lay.float64_fixed(f"t{i}_translation", 3).float64_fixed(f"t{i}_rotation", 4)
+    msg = cdr.Message.of(TYPES["/tf_static"], lay)
+    a = msg.empty(1)
+    for i in range(4):
+        msg.stamp(a, np.array([stamp]), prefix=f"t{i}_stamp_")
+        a[f"t{i}_translation"] = links.foot[i]
+        a[f"t{i}_rotation"] = (0.0, 0.0, 0.0, 1.0)
+    return {"/tf_static": a.tobytes(), "/robot_description": cdr.string_message(urdf)}
+
 
 _MESSAGE_HEADER = np.dtype(
     [
@@ -169,33 +254,29 @@ numpy packs it to 31 bytes, so a whole chunk's headers are one array."""
 _MESSAGE_FIXED = _MESSAGE_HEADER.itemsize - 9  # record length counts from channel_id on
 
 
-def _rows(a: np.ndarray) -> list[bytes]:
-    """JSON text of each row of a 2-D array, without its brackets.
-
-    orjson formats the whole array in one call with the shortest round-trip float repr (the
-    text a per-row ``orjson.dumps(row.tolist())`` gives). A numeric or boolean array's text
-    holds no ``],[`` but between rows, so splitting there yields the rows.
-    """
-    if a.shape[0] == 0:
-        return []
-    text = orjson.dumps(np.ascontiguousarray(a), option=orjson.OPT_SERIALIZE_NUMPY)
-    return text[2:-2].split(b"],[")
+_LOGGED = (
+    "q",
+    "qd",
+    "torque",
+    "foot_force",
+    "phase",
+    "trunk_pos",
+    "trunk_quat",
+    "trunk_linvel",
+    "trunk_angvel",
+)
 
 
 def _check_finite(rec: Record) -> None:
-    """Raise SimulationError at the first non-finite value.
-
-    JSON has no NaN (orjson would write null); refusing beats a corrupt log.
-    """
-    for topic in _TOPICS:
-        for _, attr in topic.fields:
-            arr = getattr(rec, attr)
-            if not np.isfinite(arr).all():
-                k = int(np.argmax(~np.isfinite(arr).all(axis=1)))
-                raise SimulationError(
-                    f"non-finite {attr} at t = {rec.time[k]:.4f} s: refusing to log it",
-                    time_s=float(rec.time[k]),
-                )
+    """Raise SimulationError at the first non-finite value: refusing beats a corrupt log."""
+    for attr in _LOGGED:
+        arr = getattr(rec, attr)
+        if not np.isfinite(arr).all():
+            k = int(np.argmax(~np.isfinite(arr).all(axis=1)))
+            raise SimulationError(
+                f"non-finite {attr} at t = {rec.time[k]:.4f} s: refusing to log it",
+                time_s=float(rec.time[k]),
+            )
 
 
 class McapLog:
@@ -204,36 +285,58 @@ class McapLog:
     The small records (header, schemas, channels, chunk and summary records) are the ``mcap``
     package's own; the messages of a chunk are assembled from whole arrays instead of one
     ``Writer.add_message`` call each (5 us per message in pure Python, more than MuJoCo takes
-    to step: docs/performance.md). The files pass ``rerun mcap check`` and read back with
-    ``mcap.reader``.
+    to step: docs/performance.md). The files pass ``rerun mcap check``, read back with
+    ``mcap.reader`` and open in rosbags' AnyReader (``tests/test_mcap_log.py``).
     """
 
     def __init__(
-        self, path: str | Path, metadata: dict[str, str] | None = None, zstd_level: int = 1
+        self,
+        path: str | Path,
+        metadata: dict[str, str] | None = None,
+        zstd_level: int = -3,
+        *,
+        links: LinkOffsets | None = None,
+        urdf: str = "",
     ) -> None:
+        """Open ``<path>.partial`` and write the header, schemas and channels.
+
+        Args:
+          path: The file's final name.
+          metadata: Run facts, written as an MCAP Metadata record ``quadsim``.
+          zstd_level: Compression level of the chunks.
+          links: The leg links' offsets (/tf, /tf_static), from the model; None: those of
+            the committed robot (``models/scene.xml``).
+          urdf: The robot description (/robot_description).
+        """
         self.path = Path(path)
         self.partial = self.path.with_name(self.path.name + ".partial")
         self.incomplete = self.path.with_name(self.path.stem + ".INCOMPLETE.mcap")
-        # Level 1 compresses a 20 s trot's 65 MB of JSON, chunk by chunk, to 0.32 of its size
-        # at 490 MB/s; zstd's default level 3 to 0.34 at 200 MB/s; level -1 only to 0.55
-        # (measured here, docs/performance.md).
+        if links is None:
+            from quadsim.model import load_scene
+
+            links = LinkOffsets.of(load_scene())
+        self._links, self._urdf = links, urdf
+        # Level -3: a second of CDR messages (5.35 MB) compresses to 0.253 of its size in
+        # 3.0 ms; level 1 to 0.233 in 5.4 ms, -7 to 0.282 in 2.7 ms (docs/performance.md).
         self._zstd = zstandard.ZstdCompressor(level=zstd_level)
         self._file = self.partial.open("wb")
+        types = sorted(set(TYPES.values()))
         self._schemas = [
-            Schema(id=i + 1, name=name, encoding=SchemaEncoding.JSONSchema, data=schema)
-            for i, (name, schema) in enumerate(SCHEMAS.values())
+            Schema(id=i + 1, name=t, encoding="ros2msg", data=cdr.DEFINITIONS[t].encode())
+            for i, t in enumerate(types)
         ]
+        schema_id = {t: i + 1 for i, t in enumerate(types)}
         self._channels = [
             Channel(
                 id=i + 1,
                 topic=topic,
-                message_encoding=MessageEncoding.JSON,
-                schema_id=i + 1,
-                metadata={},
+                message_encoding=MessageEncoding.CDR,
+                schema_id=schema_id[TYPES[topic]],
+                metadata={"offered_qos_profiles": _STATIC_QOS} if topic in STATIC_TOPICS else {},
             )
-            for i, topic in enumerate(TOPICS)
+            for i, topic in enumerate((*TOPICS, *STATIC_TOPICS))
         ]
-        self._separators = [t.separators for t in _TOPICS]
+        self._sample_channels = self._channels[: len(TOPICS)]
         self._chunk_indexes: list[ChunkIndex] = []
         self._metadata_indexes: list[MetadataIndex] = []
         self._counts = {c.id: 0 for c in self._channels}
@@ -244,7 +347,7 @@ class McapLog:
         self._broken = False
         self._file.write(MCAP0_MAGIC)
         builder = RecordBuilder()
-        Header(profile="", library="quadsim").write(builder)
+        Header(profile="ros2", library="quadsim").write(builder)
         for record in (*self._schemas, *self._channels):
             record.write(builder)
         self._file.write(builder.end())
@@ -259,8 +362,21 @@ class McapLog:
             )
         self._file.flush()
 
+    def _headers(self, channel_id: int, sizes: int, stamps: np.ndarray, seq: np.ndarray):
+        head = np.empty(stamps.size, _MESSAGE_HEADER)
+        head["opcode"] = Opcode.MESSAGE
+        head["length"] = _MESSAGE_FIXED + sizes
+        head["channel_id"] = channel_id
+        head["sequence"] = seq & 0xFFFFFFFF
+        head["log_time"] = stamps
+        head["publish_time"] = stamps
+        return head.view(np.uint8).reshape(stamps.size, -1)
+
     def write(self, rec: Record) -> None:
         """Append one chunk of samples as one zstd MCAP chunk and flush it to disk.
+
+        Messages are in log-time order: per sample, one message of each channel of
+        ``TOPICS``; the first chunk starts with the static messages.
 
         Raises:
           SimulationError: A value is not finite.
@@ -270,37 +386,37 @@ class McapLog:
         if n == 0:
             return
         stamps = np.round(rec.time * 1e9).astype(np.int64)
-        pieces: list[bytes] = []
-        indexes: list[tuple[int, np.ndarray]] = []
-        offset = 0  # of the next record inside the chunk's uncompressed records
-        for topic, channel, seps in zip(_TOPICS, self._channels, self._separators, strict=True):
-            rows = [_rows(getattr(rec, attr)) for _, attr in topic.fields]
-            size = sum(map(len, seps)) + sum(
-                np.fromiter(map(len, r), dtype=np.int64, count=n) for r in rows
-            )
-            head = np.empty(n, _MESSAGE_HEADER)
-            head["opcode"] = Opcode.MESSAGE
-            head["length"] = _MESSAGE_FIXED + size
-            head["channel_id"] = channel.id
-            head["sequence"] = (self._seq + np.arange(n)) & 0xFFFFFFFF
-            head["log_time"] = stamps
-            head["publish_time"] = stamps
-            raw = head.tobytes()
-            width = _MESSAGE_HEADER.itemsize
-            # One message = header, separator, row, separator, row, ..., separator.
-            per = 2 * len(rows) + 2
-            parts: list[bytes | None] = [None] * (per * n)
-            parts[0::per] = [raw[i : i + width] for i in range(0, n * width, width)]
-            for i, sep in enumerate(seps):
-                parts[1 + 2 * i :: per] = [sep] * n
-            for i, r in enumerate(rows):
-                parts[2 + 2 * i :: per] = r
-            pieces.extend(parts)
-            record_size = width + size
-            starts = offset + np.concatenate(([0], np.cumsum(record_size[:-1])))
-            indexes.append((channel.id, np.column_stack((stamps, starts)).astype("<u8")))
-            offset += int(record_size.sum())
-        records = b"".join(pieces)
+        blocks: list[np.ndarray] = []
+        widths: list[int] = []
+        seq = self._seq + np.arange(n)
+        for channel, payload in zip(
+            self._sample_channels, _encode(rec, stamps, self._links), strict=True
+        ):
+            head = self._headers(channel.id, payload.shape[1], stamps, seq)
+            blocks += [head, payload]
+            widths.append(head.shape[1] + payload.shape[1])
+        prefix = b""
+        statics: list[tuple[int, int, int]] = []  # (channel id, offset, stamp)
+        if self._start_time is None:
+            msgs = static_messages(self._links, self._urdf, int(stamps[0]))
+            parts = []
+            for channel in self._channels[len(TOPICS) :]:
+                body = msgs[channel.topic]
+                head = self._headers(channel.id, len(body), stamps[:1], np.zeros(1, np.int64))
+                statics.append((channel.id, sum(map(len, parts)), int(stamps[0])))
+                parts.append(head.tobytes() + body)
+            prefix = b"".join(parts)
+        rows = np.concatenate(blocks, axis=1)  # sample-major: log-time order
+        # The chunk's bytes without a copy, but for the first, which starts with the statics.
+        records = memoryview(prefix + rows.tobytes() if prefix else rows.reshape(-1))
+        stride = rows.shape[1]
+        indexes: list[tuple[int, np.ndarray]] = [
+            (cid, np.array([[stamp, off]], dtype="<u8")) for cid, off, stamp in statics
+        ]
+        start_of = len(prefix) + np.concatenate(([0], np.cumsum(widths[:-1])))
+        base = np.arange(n, dtype=np.int64) * stride
+        for channel, first in zip(self._sample_channels, start_of, strict=True):
+            indexes.append((channel.id, np.column_stack((stamps, base + first)).astype("<u8")))
         start, end = int(stamps.min()), int(stamps.max())
         offset, indexed = self._file.tell(), len(self._chunk_indexes)
         try:
@@ -317,14 +433,16 @@ class McapLog:
                 self._broken = True
             raise
         # Counted only once the chunk is in the file, so the summary matches it.
-        for channel in self._channels:
+        for channel in self._sample_channels:
             self._counts[channel.id] += n
+        for cid, _, _ in statics:
+            self._counts[cid] += 1
         self._seq += n
         self._start_time = start if self._start_time is None else min(self._start_time, start)
         self._end_time = max(self._end_time, end)
 
     def _write_chunk(
-        self, records: bytes, start: int, end: int, indexes: list[tuple[int, np.ndarray]]
+        self, records: memoryview, start: int, end: int, indexes: list[tuple[int, np.ndarray]]
     ) -> None:
         builder = RecordBuilder()
         compressed = self._zstd.compress(records)
@@ -334,7 +452,7 @@ class McapLog:
             message_start_time=start,
             message_end_time=end,
             uncompressed_crc=zlib.crc32(records),
-            uncompressed_size=len(records),
+            uncompressed_size=records.nbytes,
         ).write(builder)
         chunk = builder.end()
         chunk_offset = self._file.tell()
@@ -359,7 +477,7 @@ class McapLog:
                 message_index_length=self._file.tell() - index_start,
                 compression="zstd",
                 compressed_size=len(compressed),
-                uncompressed_size=len(records),
+                uncompressed_size=records.nbytes,
             )
         )
         # Writing a whole chunk at a time is what makes a killed run readable up to here.
@@ -464,7 +582,7 @@ class McapLog:
 
 
 def read_mcap(path: str | Path, recover: bool = False) -> dict[str, Any]:
-    """Read a quadsim MCAP back into arrays.
+    """Read a quadsim MCAP back into arrays (world-frame trunk, MuJoCo's quaternion order).
 
     Args:
       path: The file.
@@ -473,36 +591,26 @@ def read_mcap(path: str | Path, recover: bool = False) -> dict[str, Any]:
 
     Returns:
       ``{"time": (N,), "position", "velocity", "effort": (N, 12), "normal_force": (N, 4),
-      "in_contact", "stance", "phase": (N, 4), "trunk_position", ..., "complete": bool,
-      "topics": {topic: count}}``.
+      "in_contact", "stance", "phase": (N, 4), "trunk_position", "trunk_orientation" (w, x,
+      y, z), "trunk_linear_velocity", "trunk_angular_velocity" (world frame), "robot_description":
+      str, "complete": bool, "topics": {topic: count}}``.
+
+    Raises:
+      QuadsimError: The file cannot be read as a finished quadsim MCAP (``recover`` False).
     """
     path = Path(path)
-    out: dict[str, list] = {}
+    data: dict[str, list[bytes]] = {}
     counts: dict[str, int] = {}
     complete = True
-    fields = {
-        "/joint_states": ("position", "velocity", "effort"),
-        "/foot_contacts": ("normal_force", "in_contact"),
-        "/gait_phase": ("stance", "phase"),
-        "/trunk": ("position", "orientation", "linear_velocity", "angular_velocity"),
-    }
-    times: list[int] = []
     with path.open("rb") as f:
         try:
             if recover:
-                reader = NonSeekingReader(f)
-                it = reader.iter_messages(log_time_order=False)
+                it = NonSeekingReader(f).iter_messages(log_time_order=False)
             else:
                 it = make_reader(f).iter_messages()
             for _, channel, message in it:
-                topic = channel.topic
-                counts[topic] = counts.get(topic, 0) + 1
-                body = json.loads(message.data)
-                if topic == "/joint_states":
-                    times.append(message.log_time)
-                prefix = "trunk_" if topic == "/trunk" else ""
-                for key in fields.get(topic, ()):
-                    out.setdefault(prefix + key, []).append(body[key])
+                counts[channel.topic] = counts.get(channel.topic, 0) + 1
+                data.setdefault(channel.topic, []).append(message.data)
         except Exception as exc:  # a truncated file ends with a reader error
             if not recover:
                 raise QuadsimError(
@@ -510,9 +618,35 @@ def read_mcap(path: str | Path, recover: bool = False) -> dict[str, Any]:
                     "it may come from a killed run: read it with recover=True"
                 ) from None
             complete = False
-    n = min(counts.values()) if counts else 0
-    result: dict[str, Any] = {k: np.array(v[:n]) for k, v in out.items()}
-    result["time"] = np.array(times[:n], dtype=np.int64) / 1e9
-    result["complete"] = complete and bool(counts) and len(set(counts.values())) == 1
+    per_sample = [counts.get(t, 0) for t in TOPICS]
+    n = min(per_sample) if all(per_sample) else 0
+    result: dict[str, Any] = {}
+    try:
+        decoded = {t: MESSAGES[t].decode(b"".join(data[t][:n])) for t in TOPICS if n and t in data}
+    except ValueError as exc:
+        raise QuadsimError(f"{path}: not a quadsim recording ({exc})") from None
+    if decoded:
+        js, odom = decoded["/joint_states"], decoded["/odom"]
+        fc, gp = decoded["/foot_contacts"], decoded["/gait_phase"]
+        quat = odom["orientation"][:, [3, 0, 1, 2]]
+        result.update(
+            time=cdr.stamps_from(js) / 1e9,
+            position=js["position"].copy(),
+            velocity=js["velocity"].copy(),
+            effort=js["effort"].copy(),
+            normal_force=fc["normal_force"].copy(),
+            in_contact=fc["in_contact"].astype(bool),
+            stance=gp["stance"].astype(bool),
+            phase=gp["phase"].copy(),
+            trunk_position=odom["position"].copy(),
+            trunk_orientation=quat,
+            trunk_linear_velocity=_rotate_to_world(quat, odom["linear"]),
+            trunk_angular_velocity=_rotate_to_world(quat, odom["angular"]),
+        )
+    else:
+        result["time"] = np.zeros(0)
+    if data.get("/robot_description"):
+        result["robot_description"] = cdr.decode_string(data["/robot_description"][0])
+    result["complete"] = complete and n > 0 and len(set(per_sample)) == 1
     result["topics"] = counts
     return result

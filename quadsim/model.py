@@ -35,6 +35,7 @@ from quadsim.params import (
 )
 
 ROBOT_FILE = "quadruped.xml"
+URDF_FILE = "quadruped.urdf"
 ROTOR_NUMERIC = "quadsim_rotor_inertia"
 """MJCF ``<numeric>`` holding each joint's rotor armature [kg m^2], in ``JOINTS`` order."""
 SCENE_FILE = "scene.xml"
@@ -564,10 +565,23 @@ def scene_xml(proto: Prototype) -> str:
     return ElementTree.tostring(root, encoding="unicode").replace(" />", "/>") + "\n"
 
 
+def robot_urdf(proto: Prototype) -> str:
+    """URDF of the robot (``models/quadruped.urdf``), from its MJCF text as MuJoCo compiles it.
+
+    Compiled from the text rather than the spec: the MJCF file keeps six significant digits,
+    and the URDF must hold the numbers a user of ``models/quadruped.xml`` simulates.
+    """
+    from quadsim import urdf
+
+    compiled = mujoco.MjModel.from_xml_string(robot_xml(proto), dict(proto.meshes))
+    return urdf.urdf_text(compiled, proto.params)
+
+
 def generated_files(params: RobotParams | None = None) -> dict[str, bytes]:
     """Every file :func:`write_model` writes, relative path -> bytes."""
     proto = build(params)
     files = {ROBOT_FILE: robot_xml(proto).encode(), SCENE_FILE: scene_xml(proto).encode()}
+    files[URDF_FILE] = robot_urdf(proto).encode()
     files.update({f"{MESH_DIR}/{name}": data for name, data in sorted(proto.meshes.items())})
     return files
 

@@ -23,6 +23,7 @@ import numpy as np
 
 from quadsim import analysis, contact, locomotion, mcap_log, sim
 from quadsim import gait as gait_mod
+from quadsim import urdf as urdf_mod
 from quadsim.errors import ConfigError, ReachError
 from quadsim.params import DEFAULT_PARAMS_PATH, RobotParams, load_params
 
@@ -233,10 +234,16 @@ class _Logs:
         rerun: bool,
         sample_period: float,
         spawn: bool,
+        urdf: str = "",
     ) -> None:
         self.out_dir, self.name = out_dir, name
         self.mcap = (
-            mcap_log.McapLog(out_dir / f"{name}.mcap", mcap_metadata)
+            mcap_log.McapLog(
+                out_dir / f"{name}.mcap",
+                mcap_metadata,
+                links=mcap_log.LinkOffsets.of(model),
+                urdf=urdf,
+            )
             if mcap_metadata is not None
             else None
         )
@@ -371,10 +378,13 @@ def run(
         out_dir,
         name,
         model,
-        mcap_metadata={"gait": gait.name, "duration_s": duration} if write_mcap else None,
+        mcap_metadata={"gait": gait.name, "duration_s": duration, "control_mode": mode}
+        if write_mcap
+        else None,
         rerun=write_rerun,
         sample_period=float(model.opt.timestep) * record_every,
         spawn=spawn,
+        urdf=urdf_mod.urdf_text(model, params) if write_mcap else "",
     )
     wall["setup"] += time.perf_counter() - t
     bar = _Progress(duration, progress)

@@ -1,4 +1,5 @@
-"""Regenerate models/quadruped.xml, models/scene.xml and models/meshes/ from the parameters."""
+"""Regenerate models/quadruped.xml, models/scene.xml, models/quadruped.urdf and models/meshes/
+from the parameters."""
 
 from __future__ import annotations
 

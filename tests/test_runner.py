@@ -48,7 +48,9 @@ def test_mcap_holds_the_record(short_run):
     rec = result.record
     data = mcap_log.read_mcap(out / "trot.mcap")
     assert data["complete"]
-    assert data["topics"] == {t: len(rec) for t in mcap_log.TOPICS}
+    assert data["topics"] == {t: len(rec) for t in mcap_log.TOPICS} | {
+        t: 1 for t in mcap_log.STATIC_TOPICS
+    }
     np.testing.assert_array_equal(data["effort"], rec.torque)
     np.testing.assert_array_equal(data["position"], rec.q)
     np.testing.assert_array_equal(data["normal_force"], rec.foot_force)
@@ -59,19 +61,21 @@ def test_mcap_holds_the_record(short_run):
 def test_mcap_messages_are_joint_states(short_run):
     from mcap.reader import make_reader
 
+    from quadsim import cdr
+
     _, out = short_run
     with (out / "trot.mcap").open("rb") as f:
         reader = make_reader(f)
         summary = reader.get_summary()
         encodings = {c.topic: c.message_encoding for c in summary.channels.values()}
-        assert encodings == {t: "json" for t in mcap_log.TOPICS}
-        assert {s.encoding for s in summary.schemas.values()} == {"jsonschema"}
+        assert encodings == dict.fromkeys((*mcap_log.TOPICS, *mcap_log.STATIC_TOPICS), "cdr")
+        assert {s.encoding for s in summary.schemas.values()} == {"ros2msg"}
         _, channel, message = next(reader.iter_messages(topics=["/joint_states"]))
-        body = json.loads(message.data)
-        assert body["name"] == list(JOINTS)
-        assert len(body["effort"]) == 12
-        _, _, message = next(reader.iter_messages(topics=["/foot_contacts"]))
-        assert json.loads(message.data)["name"] == list(LEGS)
+        js = mcap_log.MESSAGES["/joint_states"].decode(message.data)
+        assert js["effort"].shape == (1, 12)
+        assert message.data.count(b"FL_abduction\0") == 1  # the names are in the message
+        _, _, message = next(reader.iter_messages(topics=["/robot_description"]))
+        assert "<robot" in cdr.decode_string(message.data)
 
 
 def test_rerun_checks_both_files(short_run):
