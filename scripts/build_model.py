@@ -1,5 +1,7 @@
-"""Regenerate models/quadruped.xml, models/scene.xml, models/quadruped.urdf and models/meshes/
-from the parameters."""
+"""Regenerate the generated model files from the parameters.
+
+models/quadruped.xml, models/scene.xml, models/quadruped.urdf and models/meshes/.
+"""
 
 from __future__ import annotations
 
