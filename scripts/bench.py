@@ -86,6 +86,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--skip-sweep", action="store_true")
     parser.add_argument("--qp", action="store_true", help="also time the stance-force QP solvers")
     parser.add_argument(
+        "--independent",
+        action="store_true",
+        help="also the servo ratio measured from run_trot.py processes of 25 s and 5 s",
+    )
+    parser.add_argument(
         "--mode",
         choices=("both", "model", "servo"),
         default="both",
@@ -103,6 +108,34 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:  # the usage error is printed; nothing ran
         return int(exc.code or 0)
     return run_cli(lambda: bench(args))
+
+
+def independent_ratio(long: float = 25.0, short: float = 5.0) -> float:
+    """Issue #10's second measure of the servo pipeline's cost per simulated second.
+
+    (T(long) - T(short)) of ``run_trot.py --control servo`` as a process, over raw rollout of
+    the same controls for ``long - short`` seconds.
+    """
+    walls = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for d in (long, short):
+            argv = [sys.executable, str(REPO_ROOT / "scripts" / "run_trot.py"), "--control"]
+            argv += ["servo", "--duration", f"{d:g}", "--out", str(Path(tmp) / f"r{d:g}")]
+            t = time.perf_counter()
+            subprocess.run(
+                [*argv, "--quiet"],
+                check=True,
+                capture_output=True,
+                env={**os.environ, "RERUN_ANALYTICS": "off"},
+            )
+            walls[d] = time.perf_counter() - t
+    scene = model_mod.load_scene()
+    gait = gait_mod.load_gait("trot")
+    dt = scene.opt.timestep
+    n = int(round((long - short) / dt))
+    sp = gait_mod.setpoints(gait, sim.leg_geometries(scene), np.arange(n) * dt)
+    raw = raw_stepping(scene, sim.servo_controls(scene, sp.q, np.clip(sp.qd, -30, 30)))
+    return (walls[long] - walls[short]) / raw
 
 
 def _verdict(ok: bool) -> str:
@@ -327,6 +360,15 @@ def bench(args: argparse.Namespace) -> int:
     for mode in modes:
         results[mode] = measure(mode, args)
         report(mode, results[mode], args)
+    if args.independent:
+        ratios = [independent_ratio() for _ in range(3)]
+        r = float(np.median(ratios))
+        print(
+            f"servo: independent measure, (T(25 s) - T(5 s)) of run_trot.py / raw rollout of "
+            f"20 s: {r:.2f} (median of {', '.join(f'{x:.2f}' for x in ratios)}); target <= "
+            f"1.3 {_verdict(r <= 1.3)}"
+        )
+
     if not args.skip_memory:
         peak = peak_memory()
         print(
