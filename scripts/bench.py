@@ -341,6 +341,8 @@ TARGETS = {
     "model": {"ratio": 2.0},  # issue #8
 }
 """The speed targets each control mode is measured against."""
+SWEEP_TARGET = 1.6
+"""Speed-up of a sweep on two worker processes over one (issue #6) [-]."""
 MEMORY_TARGET_MB = 400.0
 """Peak resident memory of a 60 s default trot with its logs (issue #6) [MB]."""
 
@@ -393,9 +395,11 @@ def bench(args: argparse.Namespace) -> int:
                 f"sweep of 8 variants x 8 s: 1 worker {one:.2f} s, 2 workers {two:.2f} s, "
                 f"speed-up {one / two:.2f}x"
             )
+        median = float(np.median(ratios))
         print(
-            f"sweep speed-up on {os.cpu_count()} cores: median {np.median(ratios):.2f}x "
-            f"(min {min(ratios):.2f}, max {max(ratios):.2f})"
+            f"sweep speed-up on {os.cpu_count()} cores: median {median:.2f}x "
+            f"(min {min(ratios):.2f}, max {max(ratios):.2f}); target >= "
+            f"{SWEEP_TARGET:g}x {_verdict(median >= SWEEP_TARGET)}"
         )
 
     last = modes[-1]
