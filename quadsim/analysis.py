@@ -105,19 +105,128 @@ model controller the references are those of the swinging legs only (stance legs
 controlled and have none)."""
 
 
+def steady_window(rec: Record) -> slice | None:
+    """Samples of the steady gait, or None when the run ends before one whole steady cycle.
+
+    A mission says where its steady part is (``meta["steady_window_s"]``); a gait run's begins
+    after the start-up and the step-length ramp (``gait_window``). A window shorter than one
+    gait cycle would be the ramp by another name.
+    """
+    if "steady_window_s" in rec.meta:
+        window = rec.meta["steady_window_s"]
+        if window is None:
+            return None
+        t0, t1 = window
+        i0, i1 = np.searchsorted(rec.time, [t0, t1 + 0.5 * rec.timestep])
+        return slice(int(i0), int(i1)) if i1 - i0 > 1 else None
+    g = rec.gait
+    t0 = g.start_time + (g.ramp_cycles + 1) * g.period
+    if rec.time[-1] - t0 < g.period:
+        return None
+    return slice(int(np.searchsorted(rec.time, t0)), len(rec))
+
+
+def phases(rec: Record) -> list[tuple[str, float, float]]:
+    """The named stretches of a run, (name, t_start, t_end) [s], in time order.
+
+    A mission's segments (``meta["phases"]``); for a gait run ``start`` (standing and the
+    posture ramp), ``ramp`` (the speed ramp and a cycle to settle) and ``steady``.
+    """
+    if "phases" in rec.meta:
+        return [(str(n), float(a), float(b)) for n, a, b in rec.meta["phases"]]
+    end = float(rec.time[-1] + rec.timestep)
+    g = rec.gait
+    t_steady = g.start_time + (g.ramp_cycles + 1) * g.period
+    out = []
+    for name, a, b in (("start", 0.0, g.start_time), ("ramp", g.start_time, t_steady)):
+        if a < end:
+            out.append((name, a, min(b, end)))
+    if steady_window(rec) is not None:
+        out.append(("steady", t_steady, end))
+    return out
+
+
+def _envelope_rows(rec: Record, rows: np.ndarray | slice) -> dict[str, dict[str, float]]:
+    tau = rec.torque[rows]
+    out = {}
+    for j, name in enumerate(JOINTS):
+        a = np.abs(tau[:, j])
+        out[name] = {
+            "peak_Nm": float(a.max()),
+            "p95_Nm": float(np.percentile(a, 95)),
+            "rms_Nm": float(np.sqrt(np.mean(a**2))),
+            "peak_time_s": float(rec.time[rows][int(np.argmax(a))]),
+        }
+    return out
+
+
+def saturation(rec: Record) -> np.ndarray | None:
+    """Fraction of the samples at which each joint's drive delivers its torque limit [-].
+
+    None when the record does not know the limits (``meta["torque_limit_Nm"]``).
+    """
+    limit = rec.meta.get("torque_limit_Nm")
+    if limit is None:
+        return None
+    limit = np.asarray(limit, dtype=float)
+    return np.mean(np.abs(rec.torque) >= limit[None, :] * (1 - 1e-9), axis=0)
+
+
+def _joint_dict(rec: Record, w: slice) -> dict[str, dict[str, float]]:
+    stats = joint_stats(rec, w)
+    track = np.degrees(tracking_rms(rec, w))
+    out = {}
+    for j, (name, s) in enumerate(stats.items()):
+        out[name] = {
+            "peak_Nm": s.peak,
+            "p95_Nm": s.p95,
+            "rms_Nm": s.rms,
+            "support_mean_abs_Nm": s.support_mean_abs,
+            "swing_mean_abs_Nm": s.swing_mean_abs,
+            "tracking_rms_deg": float(track[j]),
+            "peak_speed_radps": float(np.abs(rec.qd[w, j]).max()),
+            "peak_power_W": float(np.abs(rec.torque[w, j] * rec.qd[w, j]).max()),
+        }
+    return out
+
+
 def summary(rec: Record, mass: float) -> dict:
     """The figures ``summary.json`` holds (see scripts/run_trot.py)."""
-    w = gait_window(rec)
+    steady = steady_window(rec)
+    w = steady if steady is not None else gait_window(rec)
     roll, pitch = roll_pitch(rec)
-    stats = joint_stats(rec, w)
-    peak_power = [float(np.abs(rec.torque[w, j] * rec.qd[w, j]).max()) for j in range(12)]
     speed = mean_speed(rec, w)
     track = np.degrees(tracking_rms(rec, w))
     warnings = []
-    if rec.gait.speed > 0 and abs(speed - rec.gait.speed) > 0.1 * rec.gait.speed:
+    if steady is None:
+        warnings.append(
+            f"the run ends at {rec.time[-1] + rec.timestep:.2f} s, before one whole cycle of "
+            "steady gait: no steady window (steady_window_s null); 'joints' holds the gait's "
+            "start and ramp"
+        )
+    sat = saturation(rec)
+    limit = rec.meta.get("torque_limit_Nm")
+    if limit is not None:
+        over = np.abs(rec.torque).max(axis=0) - np.asarray(limit) * (1 + 1e-9)
+        if np.any(over > 0):
+            j = int(np.argmax(over))
+            warnings.append(
+                f"the simulation applied up to {np.abs(rec.torque[:, j]).max():.1f} N m at "
+                f"{JOINTS[j]}, beyond its drive's {limit[j]:g} N m: the servos' consistent "
+                "damping (an armature) is not limited by the drive; for runs whose drives "
+                "saturate use the model controller, or sim.consistent_damping = false"
+            )
+    if sat is not None and np.any(sat > 0):
+        named = ", ".join(f"{JOINTS[j]} {100 * sat[j]:.2f}%" for j in np.flatnonzero(sat > 0))
+        warnings.append(
+            f"drives at their torque limit (share of the samples): {named}; the log holds the "
+            "torque they delivered"
+        )
+    commanded = rec.meta.get("steady_speed_mps", rec.gait.speed)
+    if steady is not None and commanded > 0 and abs(speed - commanded) > 0.1 * commanded:
         warnings.append(
             f"mean speed {speed:.3f} m/s is not within 10% of the commanded "
-            f"{rec.gait.speed:.3f} m/s: the gait slips or stumbles"
+            f"{commanded:.3f} m/s: the gait slips or stumbles"
         )
     if track.max() > TRACKING_WARNING_DEG:
         warnings.append(
@@ -141,27 +250,26 @@ def summary(rec: Record, mass: float) -> dict:
         "rotor_inertia_kgm2": rec.meta.get("rotor_inertia_kgm2", dict.fromkeys(JOINTS, 0.0)),
         "samples": len(rec),
         "gait_start_s": rec.gait.start_time,
-        "steady_window_s": [float(rec.time[w][0]), float(rec.time[w][-1])],
+        "steady_window_s": (
+            [float(rec.time[w][0]), float(rec.time[w][-1])] if steady is not None else None
+        ),
         "distance_m": float(rec.trunk_pos[-1, 0] - rec.trunk_pos[0, 0]),
         "mean_speed_mps": mean_speed(rec, w),
-        "commanded_speed_mps": rec.gait.speed,
+        "commanded_speed_mps": commanded,
         "max_abs_roll_deg": float(np.degrees(np.abs(roll[w]).max())),
         "max_abs_pitch_deg": float(np.degrees(np.abs(pitch[w]).max())),
         "min_trunk_height_m": float(rec.trunk_pos[w, 2].min()),
         "weight_balance": weight_balance(rec, mass, w),
-        "joints": {
-            name: {
-                "peak_Nm": s.peak,
-                "p95_Nm": s.p95,
-                "rms_Nm": s.rms,
-                "support_mean_abs_Nm": s.support_mean_abs,
-                "swing_mean_abs_Nm": s.swing_mean_abs,
-                "tracking_rms_deg": float(np.degrees(tracking_rms(rec, w)[j])),
-                "peak_speed_radps": float(np.abs(rec.qd[w][:, j]).max()),
-                "peak_power_W": peak_power[j],
-            }
-            for j, (name, s) in enumerate(stats.items())
-        },
+        "joints": _joint_dict(rec, w),
+        "whole_run": _joint_dict(rec, slice(None)),
+        "phases": [
+            {"name": n, "t_start_s": a, "t_end_s": b, "joints": _envelope_rows(rec, rows)}
+            for n, a, b in phases(rec)
+            if (rows := (rec.time >= a) & (rec.time < b)).sum() > 0
+        ],
+        "saturation_fraction": (
+            dict(zip(JOINTS, sat.tolist(), strict=True)) if sat is not None else None
+        ),
         "feet": {
             leg: {
                 "peak_force_N": float(rec.foot_force[w][:, i].max()),

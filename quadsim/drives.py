@@ -495,6 +495,17 @@ class RequirementSet:
     """Variants whose loads were used."""
     failed_variants: tuple[FailedVariant, ...] = ()
     """Variants that failed (sweep only); reported, not sized."""
+    phases: tuple[tuple[str, float, float], ...] = ()
+    """The run's named phases (name, start, end) [s], to say where each peak happened."""
+    window: str = "steady"
+    """What the requirements cover: 'whole' (every sample of the run) or 'steady'."""
+
+    def phase_at(self, t: float) -> str:
+        """The name of the phase that holds time ``t``, or '' when the run named none."""
+        for name, a, b in self.phases:
+            if a <= t < b or (t == b and b == self.phases[-1][2]):
+                return name
+        return ""
 
 
 _SUMMARY_FIELDS = {
@@ -729,13 +740,20 @@ def with_inertia(req: Requirement, inertia: float) -> Requirement:
     )
 
 
-def requirements_from_run(run_dir: str | Path) -> RequirementSet:
+WINDOWS = ("whole", "steady")
+"""What a run's requirements cover: every sample (start, ramps, stops: a mission's whole
+life), or the steady window only."""
+
+
+def requirements_from_run(run_dir: str | Path, window: str = "whole") -> RequirementSet:
     """Per-joint requirements of one run directory written by ``scripts/run_trot.py``.
 
-    The figures are read from ``summary.json``; the operating points and the time series that
-    the reflected-inertia term needs (velocity, torque, and the acceleration differentiated from
-    the whole log) come from the run's MCAP over the summary's steady window when the MCAP is
-    there (else the envelope check and the inertia term are skipped and the report says so).
+    The figures are read from ``summary.json`` (``whole_run``, or ``joints`` for the steady
+    window); the operating points and the time series that the reflected-inertia term needs
+    (velocity, torque, and the acceleration differentiated from the whole log) come from the
+    run's MCAP over the same window when the MCAP is there (else the envelope check and the
+    inertia term are skipped and the report says so). Over the whole run the peak requirement
+    is that of the worst phase and the RMS that of the whole duty cycle.
     The rotor the run simulated per joint, summary key ``rotor_inertia_kgm2`` (zeros when the
     key is absent, as in summaries written before it existed), becomes each requirement's
     ``simulated_inertia_kgm2``.
@@ -745,6 +763,8 @@ def requirements_from_run(run_dir: str | Path) -> RequirementSet:
         that is not the 12 joints' finite inertias in [0, 10] kg m^2 included), unreadable
         MCAP.
     """
+    if window not in WINDOWS:
+        raise ConfigError(f"window = {window!r}; valid: {', '.join(repr(w) for w in WINDOWS)}")
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise ConfigError(f"{run_dir}: no such run directory")
@@ -752,29 +772,48 @@ def requirements_from_run(run_dir: str | Path) -> RequirementSet:
     summary = _read_json(summary_path)
     if not isinstance(summary, Mapping):
         raise ConfigError(f"{summary_path}: not a run summary (expected a JSON object)")
-    figs = _joint_figures(summary.get("joints"), str(summary_path))
+    key = "whole_run" if window == "whole" else "joints"
+    if key not in summary:
+        raise ConfigError(
+            f"{summary_path}: no '{key}' figures (a summary written before they existed); "
+            "size with --window steady, or run it again"
+        )
+    figs = _joint_figures(summary.get(key), str(summary_path))
+    phases = tuple(
+        (str(p["name"]), float(p["t_start_s"]), float(p["t_end_s"]))
+        for p in summary.get("phases", [])
+        if isinstance(p, Mapping) and {"name", "t_start_s", "t_end_s"} <= set(p)
+    )
     rotor = simulated_inertia(summary, str(summary_path))
     from_series: dict[str, Requirement] = {}
     samples = 0
     mcap = _find_mcap(run_dir)
     source = f"{run_dir} (summary.json"
     if mcap is not None:
-        window = summary.get("steady_window_s")
-        if (
-            not isinstance(window, list | tuple)
-            or len(window) != 2
-            or not all(isinstance(x, int | float) and math.isfinite(x) for x in window)
-        ):
-            raise ConfigError(f"{summary_path}: steady_window_s must be [t0, t1] in seconds")
         time, speed, torque = _series(mcap)
-        win = (float(window[0]), float(window[1]))
+        span = [float(time[0]), float(time[-1])] if len(time) else None
+        bounds = summary.get("steady_window_s") if window == "steady" else span
+        if (
+            not isinstance(bounds, list | tuple)
+            or len(bounds) != 2
+            or not all(isinstance(x, int | float) and math.isfinite(x) for x in bounds)
+        ):
+            raise ConfigError(
+                f"{summary_path}: steady_window_s must be [t0, t1] in seconds"
+                + (
+                    " (the run has no steady window: size it with --window whole)"
+                    if bounds is None
+                    else ""
+                )
+            )
+        win = (float(bounds[0]), float(bounds[1]))
         _window_mask(time, win, str(mcap))  # names the file when the window misses the log
         for k, j in enumerate(JOINTS):
             from_series[j] = requirement_from_series(
                 j, time, speed[:, k], torque[:, k], window=win, simulated_inertia=rotor[j]
             )
         samples = from_series[JOINTS[0]].samples
-        source += f" + {mcap.name}, {samples} samples in {window[0]:.2f}-{window[1]:.2f} s"
+        source += f" + {mcap.name}, {samples} samples in {win[0]:.2f}-{win[1]:.2f} s"
     source += ")"
     reqs = []
     for j in JOINTS:
@@ -793,7 +832,8 @@ def requirements_from_run(run_dir: str | Path) -> RequirementSet:
                 **figs[j],
             )
         )
-    return RequirementSet(tuple(reqs), source, "run")
+    what = "whole run" if window == "whole" else "steady window"
+    return RequirementSet(tuple(reqs), f"{source}, {what}", "run", phases=phases, window=window)
 
 
 def simulated_inertia(summary: Mapping[str, Any], where: str) -> dict[str, float]:
@@ -948,15 +988,19 @@ def _variant_name(v: Mapping[str, Any], index: int) -> str:
     return name
 
 
-def load_requirements(path: str | Path) -> RequirementSet:
-    """Requirements from a run directory, a run's summary.json, or a sweep results JSON."""
+def load_requirements(path: str | Path, window: str = "whole") -> RequirementSet:
+    """Requirements from a run directory, a run's summary.json, or a sweep results JSON.
+
+    ``window`` ('whole' or 'steady') says what a run's requirements cover; a sweep's rows
+    hold their steady figures.
+    """
     path = Path(path)
     if path.is_dir():
-        return requirements_from_run(path)
+        return requirements_from_run(path, window)
     if not path.exists():
         raise ConfigError(f"{path}: no such run directory or sweep results file")
     if path.name == "summary.json":
-        return requirements_from_run(path.parent)
+        return requirements_from_run(path.parent, window)
     return requirements_from_sweep(path)
 
 
@@ -1409,6 +1453,21 @@ def inertia_included(res: SizingResult) -> bool:
     return all(r.has_series for r in res.requirements.requirements)
 
 
+def _with_phase(entry: dict, reqs: RequirementSet) -> dict:
+    """Name the phase of every peak sample of a selection's dict (in place)."""
+
+    def visit(node: Any) -> None:
+        if isinstance(node, dict):
+            p = node.get("peak_sample")
+            if isinstance(p, dict) and "time_s" in p:
+                p["phase"] = reqs.phase_at(p["time_s"])
+            for v in node.values():
+                visit(v)
+
+    visit(entry)
+    return entry
+
+
 def result_to_dict(res: SizingResult, catalogue: Catalogue | None = None) -> dict[str, Any]:
     """The whole result as plain JSON-able data (``drives.json``)."""
     sf, sfs = res.safety_factor, res.speed_factor
@@ -1435,8 +1494,14 @@ def result_to_dict(res: SizingResult, catalogue: Catalogue | None = None) -> dic
             "inertia_included": inertia_included(res),
             "simulated_inertia_kgm2": {r.name: r.simulated_inertia_kgm2 for r in reqs.requirements},
             "margin": "available / required - 1",
-            "joints": [_selection_dict(s, sf, sfs, catalogue, rotor) for s in res.joints],
-            "roles": [_selection_dict(s, sf, sfs, catalogue, rotor) for s in res.roles],
+            "window": reqs.window,
+            "phases": [{"name": n, "t_start_s": a, "t_end_s": b} for n, a, b in reqs.phases],
+            "joints": [
+                _with_phase(_selection_dict(s, sf, sfs, catalogue, rotor), reqs) for s in res.joints
+            ],
+            "roles": [
+                _with_phase(_selection_dict(s, sf, sfs, catalogue, rotor), reqs) for s in res.roles
+            ],
             "uncovered": [s.name for s in res.uncovered],
             "total_mass_kg": total_mass(res),
         }
@@ -1694,9 +1759,11 @@ def format_table(res: SizingResult) -> str:
                 (m.simulated_inertia_kgm2 for m in s.requirement.members if m.name == p.joint),
                 s.requirement.simulated_inertia_kgm2,
             )
+            phase = res.requirements.phase_at(p.time_s) if res.requirements else ""
             lines.append(
                 f"  {s.name:<10} {s.need.peak_torque_nm:6.1f} N m at {p.joint} t = {p.time_s:.4f} s"
-                f" = rigid {p.rigid_nm:+.1f} + inertia {p.inertia_nm:+.1f} "
+                + (f" ({phase})" if phase else "")
+                + f" = rigid {p.rigid_nm:+.1f} + inertia {p.inertia_nm:+.1f} "
                 f"(qdd {p.accel_radps2:+.0f} rad/s^2, J_refl {s.drive.reflected_inertia_kgm2:.4f}"
                 + (f"; J_run {simulated:.4f} simulated" if rotor else "")
                 + ")"

@@ -12,16 +12,21 @@ from __future__ import annotations
 import copy
 import dataclasses
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
 
+from quadsim import gait as gait_mod
 from quadsim import model as model_mod
 from quadsim import sim
 from quadsim.control.config import GAIN_SCALE_RANGE, MODES
 from quadsim.errors import ConfigError
 from quadsim.gait import Gait
 from quadsim.params import RobotParams
+
+if TYPE_CHECKING:
+    from quadsim.mission import Mission, Plan
 
 ACTUATION = {"model": "torque", "servo": "servo"}
 """The scene each control mode needs (``quadsim.model.ACTUATIONS``)."""
@@ -75,6 +80,7 @@ def run_gait(
     record_every: int = 1,
     on_chunk: Callable[[sim.Record], None] | None = None,
     check_fall: bool = True,
+    plan: Plan | None = None,
 ) -> sim.Record:
     """Simulate ``gait`` in its control mode on a scene built for that mode.
 
@@ -89,6 +95,7 @@ def run_gait(
       record_every: Keep every k-th step.
       on_chunk: Called with each simulated chunk.
       check_fall: Stop when the trunk falls to the ground.
+      plan: A mission's references (model mode only; ``gait`` is then ``plan.gait``).
 
     Raises:
       ConfigError: Bad arguments, before anything runs.
@@ -100,6 +107,8 @@ def run_gait(
     if mode == "servo":
         if push is not None:
             raise ConfigError("push: the servo mode replays fixed setpoints; use --control model")
+        if plan is not None:
+            raise ConfigError("a mission needs the model controller (--control model)")
         if gain_scale != 1.0:
             model = scale_servo_gains(copy.copy(model), gain_scale)
         rec = sim.run(
@@ -113,22 +122,50 @@ def run_gait(
         )
     else:
         from quadsim.control import loop
-        from quadsim.control.model_controller import ModelController, stand_pose
+        from quadsim.control.model_controller import ModelController, crouch_pose, stand_pose
+        from quadsim.mission import CROUCH_KNEE
 
-        controller = ModelController(gait, gain_scale=gain_scale)
+        controller = ModelController(gait, gain_scale=gain_scale, plan=plan)
+        if plan is not None and plan.crouch:
+            qpos0 = crouch_pose(model, gait, params.leg.foot_radius, CROUCH_KNEE)
+        else:
+            qpos0 = stand_pose(model, gait, params.leg.foot_radius)
         rec = loop.run(
             model,
             controller,
             gait,
             duration,
-            initial_qpos=stand_pose(model, gait, params.leg.foot_radius),
+            initial_qpos=qpos0,
             record_every=record_every,
             on_chunk=on_chunk,
             check_fall=check_fall,
             push=push,
         )
     rec.meta.update({"control_mode": mode, "gain_scale": gain_scale})
+    if plan is not None:
+        steady = plan.steady
+        rec.meta["phases"] = [list(p) for p in plan.phases]
+        rec.meta["steady_window_s"] = None if steady is None else [steady[0], steady[1]]
+        rec.meta["steady_speed_mps"] = 0.0 if steady is None else steady[2]
+        rec.meta["settled"] = [list(s) for s in plan.settled]
     return rec
+
+
+def mission_plan(mission: Mission, model: mujoco.MjModel, params: RobotParams) -> Plan:
+    """The references of ``mission`` for the robot of ``model``."""
+    from quadsim.control.model_controller import crouch_height
+    from quadsim.kinematics import LegGeometry
+    from quadsim.mission import CROUCH_KNEE, plan
+
+    g = gait_mod.load_gait(mission.gait)
+    geom = LegGeometry.from_model(model, "FL")
+    hip_z = float(geom.hip[2])
+    r = params.leg.foot_radius
+    return plan(
+        mission,
+        stand_height=r + g.stance_height - hip_z,
+        crouch_height=r + crouch_height(geom, CROUCH_KNEE) - hip_z,
+    )
 
 
 def scene(params: RobotParams | None, mode: str, committed: bool) -> mujoco.MjModel:

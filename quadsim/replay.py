@@ -14,13 +14,9 @@ from quadsim.gait import Gait
 from quadsim.model import load_scene
 from quadsim.sim import Record
 
-CANDIDATES = (
-    "trot.rrd",
-    "trot.mcap",
-    "trot.INCOMPLETE.rrd",
-    "trot.INCOMPLETE.mcap",
-    "trot.mcap.partial",
-)
+CANDIDATES = (".rrd", ".mcap", ".INCOMPLETE.rrd", ".INCOMPLETE.mcap", ".mcap.partial")
+"""What a run folder's recordings end in, in the order they are preferred (finished first);
+the stem is the run's gait or mission (``trot.rrd``, ``standard.mcap``)."""
 
 
 def find_recording(path: str | Path) -> Path:
@@ -29,10 +25,17 @@ def find_recording(path: str | Path) -> Path:
     if path.is_file():
         return path
     if path.is_dir():
-        for name in CANDIDATES:
-            if (path / name).is_file():
-                return path / name
-        raise ConfigError(f"{path} holds no recording; looked for {', '.join(CANDIDATES)}")
+        for suffix in CANDIDATES:
+            found = sorted(
+                p
+                for p in path.glob(f"*{suffix}")
+                if p.name.split(".", 1)[1] == suffix[1:]  # trot.rrd, not trot.INCOMPLETE.rrd
+            )
+            if found:
+                return found[0]
+        raise ConfigError(
+            f"{path} holds no recording; looked for <run>{', <run>'.join(CANDIDATES)}"
+        )
     raise ConfigError(f"{path}: no such file or folder")
 
 

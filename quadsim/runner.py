@@ -29,6 +29,7 @@ from quadsim.params import DEFAULT_PARAMS_PATH, RobotParams, load_params
 
 if TYPE_CHECKING:
     from quadsim import rerun_log
+    from quadsim.mission import Mission
 
 OUR_FILES = (
     "summary.json",
@@ -42,6 +43,17 @@ OUR_FILES = (
     "drives.json",  # written by size_drives.py from this run: stale once the run is replaced
     "drives.csv",
 )
+
+
+def our_files(out_dir: Path) -> list[Path]:
+    """The files of any run in ``out_dir`` (whatever its gait or mission was called)."""
+    out = []
+    for p in sorted(out_dir.iterdir()):
+        stem = p.name.split(".")[0]
+        if p.is_file() and stem and any(p.name == f.format(name=stem) for f in OUR_FILES):
+            out.append(p)
+    return out
+
 
 MAX_STEPS = 1_200_000
 """Longest run in integration steps (600 s at the design step of 0.5 ms): the record of the
@@ -79,8 +91,7 @@ def prepare_output(out_dir: Path, name: str, overwrite: bool, reusable: bool) ->
     """
     if out_dir.exists() and not out_dir.is_dir():
         raise ConfigError(f"--out {out_dir} exists and is not a directory")
-    old = [out_dir / f.format(name=name) for f in OUR_FILES]
-    old = [p for p in old if p.exists()]
+    old = our_files(out_dir) if out_dir.is_dir() else []
     if old and not (overwrite or reusable):
         raise ConfigError(
             f"--out {out_dir} already holds a run ({', '.join(p.name for p in old)}); "
@@ -316,7 +327,7 @@ def run(
     out_dir: str | Path,
     *,
     params_path: Path | None = None,
-    name: str = "trot",
+    name: str | None = None,
     write_mcap: bool = True,
     write_rerun: bool = True,
     spawn: bool = False,
@@ -328,17 +339,24 @@ def run(
     control: str | None = None,
     gain_scale: float = 1.0,
     push: tuple[float, np.ndarray] | None = None,
+    mission: Mission | None = None,
 ) -> RunResult:
     """Simulate ``gait`` for ``duration`` seconds and write the logs into ``out_dir``.
 
     ``control`` overrides the gait's control mode ('model' or 'servo'); ``gain_scale``
     multiplies every feedback gain of the active controller; ``push`` is (time [s], impulse
-    on the trunk (3,) [N s]), model mode only.
+    on the trunk (3,) [N s]), model mode only. With a ``mission`` (model mode) the gait and
+    the duration are the mission's (``gait`` and ``duration`` are ignored: pass None). Files
+    are named after the gait or the mission (``trot.mcap``, ``standard.mcap``) unless
+    ``name`` says otherwise.
 
     Raises:
       ConfigError / ReachError: Bad input, before anything runs or is written.
       SimulationError: The run failed; partial logs are kept under INCOMPLETE names.
     """
+    if mission is not None:
+        gait = gait_mod.load_gait(mission.gait)
+        duration = 1.0  # replaced by the mission's below, once the model is known
     if not (isinstance(duration, int | float) and duration > 0 and duration < float("inf")):
         raise ConfigError(f"duration = {duration!r}; valid range (0, inf) s")
     wall: dict[str, float] = {}
@@ -353,6 +371,13 @@ def run(
         if not np.all(np.isfinite(push[1])) or np.abs(push[1]).max() > 1000.0:
             raise ConfigError(f"--push impulse = {push[1].tolist()} N s; valid range [-1000, 1000]")
     model, params = load_model(params_path, mode)
+    plan = None
+    if mission is not None:
+        if mode != "model":
+            raise ConfigError("--mission needs the model controller (--control model)")
+        plan = locomotion.mission_plan(mission, model, params)
+        gait, duration = plan.gait, plan.duration
+    name = name or (mission.name if mission is not None else gait.name)
     check_run(gait, duration, record_every, float(model.opt.timestep))
     if mode == "model":
         from quadsim.control import loop
@@ -409,6 +434,7 @@ def run(
             push=push,
             record_every=record_every,
             on_chunk=chunk_done,
+            plan=plan,
         )
         wall["simulate"] = time.perf_counter() - t_sim
         t = time.perf_counter()
@@ -436,16 +462,35 @@ def run(
 
 
 def format_table(summ: dict) -> str:
-    """The per-joint torque table printed by run_trot.py."""
-    head = f"{'joint':<14}{'peak':>8}{'p95':>8}{'rms':>8}{'support':>9}{'swing':>8}{'track':>8}"
-    units = f"{'':<14}{'[N m]':>8}{'[N m]':>8}{'[N m]':>8}{'|tau|':>9}{'|tau|':>8}{'[deg]':>8}"
-    lines = [head, units]
+    """The per-joint torque table printed by run_trot.py.
+
+    Columns: the steady window's peak, p95 and RMS of |tau|, the whole run's peak (start,
+    ramps and stops included), the mean |tau| in support and in swing, and the joint tracking
+    error (RMS).
+    """
+    steady = summ.get("steady_window_s")
+    where = f"steady {steady[0]:.1f}-{steady[1]:.1f} s" if steady else "no steady window"
+    head = (
+        f"{'joint':<14}{'peak':>8}{'p95':>8}{'rms':>8}{'run peak':>10}{'support':>9}"
+        f"{'swing':>8}{'track':>8}"
+    )
+    units = (
+        f"{'':<14}{'[N m]':>8}{'[N m]':>8}{'[N m]':>8}{'[N m]':>10}{'[N m]':>9}{'[N m]':>8}"
+        f"{'[deg]':>8}"
+    )
+    lines = [f"torque |tau| over the {where}; run peak over the whole run", head, units]
+    whole = summ.get("whole_run", {})
     for name, j in summ["joints"].items():
+        run_peak = whole.get(name, {}).get("peak_Nm", float("nan"))
         lines.append(
-            f"{name:<14}{j['peak_Nm']:8.2f}{j['p95_Nm']:8.2f}{j['rms_Nm']:8.2f}"
+            f"{name:<14}{j['peak_Nm']:8.2f}{j['p95_Nm']:8.2f}{j['rms_Nm']:8.2f}{run_peak:10.2f}"
             f"{j['support_mean_abs_Nm']:9.2f}{j['swing_mean_abs_Nm']:8.2f}"
             f"{j['tracking_rms_deg']:8.3f}"
         )
+    lines.append(
+        "support / swing: mean |tau| while the leg supports / swings; track: RMS of the "
+        "joint angle's error to its reference"
+    )
     lines.append(
         f"speed {summ['mean_speed_mps']:.3f} m/s (commanded {summ['commanded_speed_mps']:.3f}), "
         f"distance {summ['distance_m']:.3f} m, max |roll| {summ['max_abs_roll_deg']:.2f} deg, "

@@ -469,6 +469,7 @@ def run(
     force_limit = np.where(
         limited & (not consistent), model.actuator_forcerange[layout.actuator, 1], np.inf
     )
+    drive_limit = np.where(limited, model.actuator_forcerange[layout.actuator, 1], np.inf)
     trunk_half = float(model.geom("trunk_collision").size[2])
     min_height = trunk_half + 0.01
 
@@ -548,7 +549,12 @@ def run(
             raw = s[:, layout.torque]
             free = np.abs(raw) < force_limit[None, :] * (1 - 1e-12)
             dv = (vel_next - vel)[rows]
-            out["torque"][k0:k1] = raw - np.where(free, implicit_kv[None, :] * dv, 0.0)
+            torque = raw - np.where(free, implicit_kv[None, :] * dv, 0.0)
+            # A drive at its limit delivers the limit: the consistent scheme's armature acts on
+            # regardless (a numerical term, not the servo's), so the log takes the sensor's
+            # clamped actuator force there; it never exceeds the drive's limit.
+            at_limit = np.abs(raw) >= drive_limit[None, :] * (1 - 1e-12)
+            out["torque"][k0:k1] = np.where(at_limit, raw, torque)
             store_sensors(out, k0, s, layout)
             out["q_ref"][k0:k1] = q_ref[rows]
             out["qd_ref"][k0:k1] = qd_ff[rows]
@@ -575,6 +581,7 @@ def run(
         "record_every": record_every,
         "max_speed_radps": max_speed,
         "rotor_inertia_kgm2": dict(zip(JOINTS, rotor_inertia(model).tolist(), strict=True)),
+        "torque_limit_Nm": drive_limit.tolist(),
     }
     return Record(**out, timestep=dt, gait=gait, meta=meta)
 

@@ -16,6 +16,7 @@ from quadsim.cli import ArgumentParser, run_main
 from quadsim.control.config import GAIN_SCALE_RANGE, MODES
 from quadsim.errors import ConfigError
 from quadsim.gait import load_gait
+from quadsim.mission import load_mission
 from quadsim.runner import format_table, run
 
 DEFAULT_OUT = Path("runs/trot")
@@ -23,7 +24,7 @@ DEFAULT_OUT = Path("runs/trot")
 
 def _parser() -> ArgumentParser:
     p = ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--duration", type=float, default=10.0, help="simulated time [s] (10)")
+    p.add_argument("--duration", type=float, default=None, help="simulated time [s] (10)")
     p.add_argument("--gait", default="trot", help="gait file or shipped gait name (trot)")
     p.add_argument(
         "--params",
@@ -63,6 +64,11 @@ def _parser() -> ArgumentParser:
         metavar="T:FY",
         help="lateral impulse FY [N s] on the trunk at time T [s] (model control), e.g. 6:15",
     )
+    p.add_argument(
+        "--mission",
+        help="mission file or shipped mission name (missions/*.toml): stand up, gaits, speed "
+        "changes, stop in one run; sets the gait and the duration",
+    )
     p.add_argument("--quiet", action="store_true", help="no table, no progress bar")
     return p
 
@@ -87,8 +93,20 @@ def main(argv: list[str] | None = None) -> int:
             value = getattr(args, flag)
             if value is not None and not math.isfinite(value):
                 raise ConfigError(f"--{flag.replace('_', '-')} = {value}; must be finite")
-        if not args.duration > 0:
-            raise ConfigError(f"--duration = {args.duration}; valid range (0, inf) s")
+        mission = None
+        if args.mission is not None:
+            clash = [
+                f
+                for f in ("duration", "speed", "step_length", "period", "step_height")
+                if getattr(args, f) is not None
+            ]
+            if clash or args.gait != "trot":
+                flag = "--" + (clash[0].replace("_", "-") if clash else "gait")
+                raise ConfigError(f"{flag} with --mission: the mission sets the gait and time")
+            mission = load_mission(args.mission)
+        duration = args.duration if args.duration is not None else 10.0
+        if not duration > 0:
+            raise ConfigError(f"--duration = {duration}; valid range (0, inf) s")
         if args.record_every < 1:
             raise ConfigError(f"--record-every = {args.record_every}; valid: integer >= 1")
         gait = load_gait(args.gait).with_overrides(
@@ -100,10 +118,9 @@ def main(argv: list[str] | None = None) -> int:
         push = _push(args.push)
         result = run(
             gait,
-            args.duration,
+            duration,
             args.out,
             params_path=args.params,
-            name="trot",
             write_mcap=not args.no_mcap,
             write_rerun=not args.no_rerun,
             spawn=args.spawn,
@@ -114,6 +131,7 @@ def main(argv: list[str] | None = None) -> int:
             control=args.control,
             gain_scale=args.gain_scale,
             push=push,
+            mission=mission,
         )
         if not args.quiet:
             print(format_table(result.summary))

@@ -20,6 +20,7 @@ from quadsim.cli import EXIT_FAILED, ArgumentParser, run_cli
 from quadsim.drives import (
     DEFAULT_SAFETY_FACTOR,
     DEFAULT_SPEED_FACTOR,
+    WINDOWS,
     format_table,
     load_catalogue,
     load_requirements,
@@ -53,6 +54,13 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         help="output folder (default: the run directory, or the sweep JSON's folder)",
     )
+    p.add_argument(
+        "--window",
+        choices=WINDOWS,
+        default="whole",
+        help="what a run's loads cover: 'whole' (every sample: start, ramps, stops; the "
+        "default) or 'steady' (the steady window only)",
+    )
     p.add_argument("--strict", action="store_true", help="exit 1 when a joint or role is uncovered")
     return p
 
@@ -69,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
             if not math.isfinite(value):
                 raise ConfigError(f"--{flag.replace('_', '-')} = {value}; must be finite")
         catalogue = load_catalogue(args.catalogue)
-        reqs = load_requirements(args.source)
+        reqs = load_requirements(args.source, args.window)
         result = size_drives(reqs, catalogue, args.safety_factor, args.speed_factor)
         print(format_table(result))
         src = args.source

@@ -24,7 +24,7 @@ def size_drives(load_script):
 @pytest.fixture(scope="module")
 def short_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("run")
-    runner.run(G.load_gait("trot"), 3.0, out, progress=False)
+    runner.run(G.load_gait("trot"), 3.5, out, progress=False)  # one steady cycle
     return out
 
 
@@ -361,12 +361,13 @@ def test_bad_joint_figure_is_named(tmp_path):
 # --------------------------------------------------------------------- a real short run
 
 
-def test_run_requirements_match_the_summary(short_run):
-    reqs = D.load_requirements(short_run)
+@pytest.mark.parametrize(("window", "key"), [("whole", "whole_run"), ("steady", "joints")])
+def test_run_requirements_match_the_summary(short_run, window, key):
+    reqs = D.load_requirements(short_run, window)
     summary = json.loads((short_run / "summary.json").read_text())
-    assert reqs.kind == "run" and len(reqs.requirements) == 12
+    assert reqs.kind == "run" and len(reqs.requirements) == 12 and reqs.window == window
     for r in reqs.requirements:
-        s = summary["joints"][r.name]
+        s = summary[key][r.name]
         assert r.peak_torque_nm == s["peak_Nm"]
         assert r.samples > 0 and r.operating_points
         # The time series over the steady window reproduces the summary's peaks.
@@ -723,7 +724,7 @@ def _summary_only_run(tmp_path: Path, rotor: object = None, drop: bool = False) 
     """A run directory with a summary.json and no MCAP (no series, so no window needed)."""
     run = tmp_path / "run"
     run.mkdir(exist_ok=True)
-    summary: dict = {"joints": _joints(1.0)}
+    summary: dict = {"joints": _joints(1.0), "whole_run": _joints(1.0)}
     if not drop:
         summary["rotor_inertia_kgm2"] = rotor
     (run / "summary.json").write_text(json.dumps(summary))
@@ -786,8 +787,8 @@ def test_real_run_with_a_rotor_key_corrects_by_the_difference(short_run, tmp_pat
     assert summary["rotor_inertia_kgm2"] == dict.fromkeys(JOINTS, 0.0)  # a rigid run says so
     summary["rotor_inertia_kgm2"] = {j: (0.05 if j.endswith("_hip") else 0.0) for j in JOINTS}
     (run / "summary.json").write_text(json.dumps(summary))
-    rigid = {r.name: r for r in D.load_requirements(short_run).requirements}
-    relabelled = {r.name: r for r in D.load_requirements(run).requirements}
+    rigid = {r.name: r for r in D.load_requirements(short_run, "steady").requirements}
+    relabelled = {r.name: r for r in D.load_requirements(run, "steady").requirements}
     hip, knee = relabelled["RL_hip"], relabelled["RL_knee"]
     assert hip.simulated_inertia_kgm2 == 0.05 and knee.simulated_inertia_kgm2 == 0.0
     same = D.with_inertia(hip, 0.05)

@@ -59,6 +59,7 @@ def schedule(
     stance: np.ndarray,
     scale: np.ndarray,
     lifting: np.ndarray,
+    stepping: bool,
 ) -> int:
     """Advance every leg's state (stance, swing, search); return how many lift off now.
 
@@ -66,13 +67,17 @@ def schedule(
     half its flight is in stance at once (early touchdown); at the end of its flight it is in
     stance if its foot is within ``tolerance`` of the foothold (the force ramp presses it
     down), otherwise it searches downward until it touches (late touchdown). The indices of
-    the legs lifting off are written to ``lifting``.
+    the legs lifting off are written to ``lifting``. While ``stepping`` is False no leg lifts
+    off: its planned lift-offs pass by (the gait clock runs on).
     """
     n = 0
     for i in range(4):
         s = state[i]
         if s == STANCE:
-            if t >= t_lift[i]:
+            if t >= t_lift[i] and not stepping:
+                while t_lift[i] <= t:
+                    t_lift[i] += period
+            elif t >= t_lift[i]:
                 state[i] = SWING
                 t_lo[i] = t
                 t_lift[i] += period
@@ -166,6 +171,8 @@ def wrench(
     p_ref: np.ndarray,
     v_cmd: float,
     a_cmd: float,
+    vz_ref: float,
+    az_ref: float,
     dt: float,
     pos_limit: float,
     sway: np.ndarray,
@@ -188,16 +195,17 @@ def wrench(
     reference ``p_ref`` advances at the command, kept within ``pos_limit`` of the trunk),
     I (Kp e_R - Kd omega) from its attitude (level, heading along x), and the swinging legs'
     own acceleration relative to the trunk with its moment about the CoM. ``sway`` (3, 3) is
-    the body sway's offset, velocity and acceleration.
+    the body sway's offset, velocity and acceleration; ``p_ref[2]``, ``vz_ref`` and
+    ``az_ref`` the height reference and its derivatives.
     """
     p_ref[0] = min(max(p_ref[0] + v_cmd * dt, pos[0] - pos_limit), pos[0] + pos_limit)
     p_ref[1] = min(max(p_ref[1], pos[1] - pos_limit), pos[1] + pos_limit)
-    v_ref = (v_cmd, 0.0, 0.0)
+    v_ref = (v_cmd, 0.0, vz_ref)
     for a in range(3):
         acc = kp_p[a] * (p_ref[a] + sway[0, a] - pos[a]) + kd_p[a] * (
             v_ref[a] + sway[1, a] - vel[a]
         )
-        acc += sway[2, a] + (a_cmd if a == 0 else 0.0)
+        acc += sway[2, a] + (a_cmd if a == 0 else (az_ref if a == 2 else 0.0))
         out[a] = mass * (acc + (gravity if a == 2 else 0.0))
     # Attitude error of a level trunk heading along x: vee(R^T - R) / 2, world frame.
     err = (rot[1, 2] - rot[2, 1], rot[2, 0] - rot[0, 2], rot[0, 1] - rot[1, 0])

@@ -247,6 +247,7 @@ def run(
         "model": model.names[: model.names.index(b"\0")].decode() if model.names else "",
         "record_every": record_every,
         "control_rate_hz": 1.0 / (sub * dt),
+        "torque_limit_Nm": model.actuator_forcerange[act, 1].tolist(),
         "rotor_inertia_kgm2": dict(zip(JOINTS, rotor_inertia(model).tolist(), strict=True)),
     }
     return Record(**out, timestep=dt, gait=gait, meta=meta)

@@ -21,6 +21,8 @@ touch sensors): estimation is outside this controller's scope.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
@@ -35,6 +37,9 @@ from quadsim.errors import ConfigError
 from quadsim.gait import Gait
 from quadsim.kinematics import LegGeometry, inverse_kinematics
 from quadsim.params import GRAVITY, JOINTS, LEGS
+
+if TYPE_CHECKING:
+    from quadsim.mission import Plan
 
 STANCE, SWING, SEEK = kernels.STANCE, kernels.SWING, kernels.SEEK
 """Leg states: supporting, flying along its planned path, searching for a late ground."""
@@ -68,6 +73,17 @@ def neutral_feet(gait: Gait, geoms: dict[str, LegGeometry]) -> np.ndarray:
         side = math.copysign(1.0, g.offset) if g.offset != 0 else 1.0
         out[i] = g.hip + np.array([0.0, g.offset + side * gait.lateral_offset, -gait.stance_height])
     return out
+
+
+def crouch_height(geom: LegGeometry, knee: float) -> float:
+    """Hip-to-foot distance of a leg folded to ``knee`` [m] (law of cosines)."""
+    return math.sqrt(geom.thigh**2 + geom.calf**2 + 2 * geom.thigh * geom.calf * math.cos(knee))
+
+
+def crouch_pose(model: mujoco.MjModel, gait: Gait, foot_radius: float, knee: float) -> np.ndarray:
+    """Generalised positions folded: knees at ``knee``, feet under the hips on the ground."""
+    geom = LegGeometry.from_model(model, LEGS[0])
+    return stand_pose(model, replace(gait, stance_height=crouch_height(geom, knee)), foot_radius)
 
 
 def stand_pose(model: mujoco.MjModel, gait: Gait, foot_radius: float) -> np.ndarray:
@@ -106,6 +122,7 @@ class ModelController(Controller):
         *,
         gain_scale: float = 1.0,
         command: SpeedCommand | None = None,
+        plan: Plan | None = None,
     ) -> None:
         """Set up the controller for ``gait``.
 
@@ -115,11 +132,16 @@ class ModelController(Controller):
           config: Controller settings (default: the gait's ``[control]`` table).
           gain_scale: Multiplies every feedback gain [-].
           command: Forward speed profile (default: the gait's speed after its start-up).
+          plan: A mission's references (speed, trunk height, when to step); it replaces
+            ``command``. Default: stand, then step from the gait's start time on.
         """
         super().__init__()
         self.gait = gait
         self.config = config if config is not None else gait.control
         self.gains = self.config.gains.scaled(gain_scale)
+        self.plan = plan
+        if plan is not None:
+            command = plan.command
         self.command = command if command is not None else SpeedCommand.for_gait(gait)
         self.rate_hz = self.config.rate_hz
         self.flight = gait.swing_time - self.config.force_ramp
@@ -224,6 +246,11 @@ class ModelController(Controller):
             mujoco.mj_jacSite(model, data, self._jac3[i], None, site)
         np.take(data.sensordata, self.touch, out=self._touch)
         v_cmd, a_cmd = self.command.at(t)
+        if self.plan is not None:
+            stepping = self.plan.steps_at(t)
+            self.p_ref[2], vz_ref, az_ref = self.plan.height_at(t)
+        else:
+            stepping, vz_ref, az_ref = t >= self.gait.start_time, 0.0, 0.0
         # The footholds' speed feedback reads the trunk velocity averaged over about half a
         # cycle: within a stride it swings periodically, and its value at a given phase
         # would bias every foothold by k times that swing (a gain-dependent stance).
@@ -246,6 +273,7 @@ class ModelController(Controller):
             self.stance,
             self.scale,
             self._lifting,
+            stepping,
         )
         if lifting:
             self._plan(self._lifting[:lifting].tolist(), t, rot, pos, v_cmd)
@@ -277,6 +305,8 @@ class ModelController(Controller):
             self.p_ref,
             v_cmd,
             a_cmd,
+            vz_ref,
+            az_ref,
             self.dt,
             cfg.position_error_max,
             self.sway_state,
@@ -389,7 +419,7 @@ class ModelController(Controller):
         u = np.linspace(0.0, 1.0, n + 1)
         times = u * self.flight
         # The trunk as the plan expects it: level, at its reference height, at the command.
-        trunk = np.array([pos[0], pos[1], self.z_ref]) + np.outer(times, v_cmd_w)
+        trunk = np.array([pos[0], pos[1], self.p_ref[2]]) + np.outer(times, v_cmd_w)
         for i in legs:
             p1 = footholds[i].copy()
             p0 = self.pf[i].copy()
