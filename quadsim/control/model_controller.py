@@ -165,6 +165,9 @@ class ModelController(Controller):
         self.dof = np.array([model.joint(j).dofadr[0] for j in JOINTS])
         self.qadr = np.array([model.joint(j).qposadr[0] for j in JOINTS])
         self.limit = model.actuator_forcerange[[model.actuator(j).id for j in JOINTS], 1].copy()
+        # The drives' rotors (joint armature of the torque-driven model): eq. 9 is the rigid
+        # leg's, the swing feed-forward adds their J qdd.
+        self.armature = model.dof_armature[self.dof].copy()
         self.geoms = {leg: LegGeometry.from_model(model, leg) for leg in LEGS}
         self.dynamics = {leg: LegDynamics.from_model(model, leg) for leg in LEGS}
         self.hips = np.array([self.geoms[leg].hip for leg in LEGS])
@@ -431,7 +434,12 @@ class ModelController(Controller):
             hip_targets = (path - trunk) @ rz - self.hips[i]
             leg = LEGS[i]
             q, qd, tau = swing.joint_plan(
-                self.geoms[leg], self.dynamics[leg], hip_targets, self.flight / n, gait.knee
+                self.geoms[leg],
+                self.dynamics[leg],
+                hip_targets,
+                self.flight / n,
+                gait.knee,
+                rotor=self.armature[3 * i : 3 * i + 3],
             )
             tab = self.table[i]
             tab[:, 0:3], tab[:, 3:6] = path, path_v

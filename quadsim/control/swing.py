@@ -97,6 +97,7 @@ def joint_plan(
     hip_targets: np.ndarray,
     dt: float,
     knee: str,
+    rotor: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Joint path and eq. 9 torques of a planned foot path, sampled every ``dt``.
 
@@ -106,6 +107,8 @@ def joint_plan(
       hip_targets: Foot targets in the hip frame, shape (n, 3) [m].
       dt: Sample spacing [s].
       knee: Knee direction of the inverse kinematics.
+      rotor: The drives' reflected rotor inertia at the three joints, shape (3,) [kg m^2]
+        (the model's joint armature): its J qdd is added to eq. 9's rigid-body torque.
 
     Returns:
       (q [rad], qd [rad/s], tau [N m]), each of shape (n, 3).
@@ -113,4 +116,7 @@ def joint_plan(
     q = inverse_kinematics(geom, reachable(geom, hip_targets), knee=knee)
     qd = np.gradient(q, dt, axis=0)
     qdd = np.gradient(qd, dt, axis=0)
-    return q, qd, dynamics.inverse_dynamics(q, qd, qdd)
+    tau = dynamics.inverse_dynamics(q, qd, qdd)
+    if rotor is not None:
+        tau = tau + np.asarray(rotor) * qdd
+    return q, qd, tau
