@@ -38,6 +38,8 @@ def main(argv: list[str] | None = None) -> int:
             "python scripts/update_envelope.py",
             "duration_s": DURATION,
             "joints": analysis.envelope(rec),
+            # The start as well: issue #9 guards the whole run, not only its steady part.
+            "whole_run": analysis.envelope(rec, slice(None)),
         }
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n")

@@ -84,16 +84,18 @@ def test_cycle_peak_at_end_of_swing_singular(claims, role):
     _check(claims, f"{role}: each cycle's peak at the end of swing, singular")
 
 
-def test_golden_envelope(trot_record):
+@pytest.mark.parametrize("part", ["joints", "whole_run"])
+def test_golden_envelope(trot_record, part):
     golden = json.loads(GOLDEN.read_text())
-    now = analysis.envelope(trot_record)
-    assert set(golden["joints"]) == set(JOINTS)
+    window = None if part == "joints" else slice(None)
+    now = analysis.envelope(trot_record, window)
+    assert set(golden[part]) == set(JOINTS)
     drift = {}
-    for joint, ref in golden["joints"].items():
+    for joint, ref in golden[part].items():
         for key, value in ref.items():
             rel = abs(now[joint][key] - value) / value
             if rel > 0.05:
-                drift[f"{joint}.{key}"] = f"{value:.3f} -> {now[joint][key]:.3f}"
+                drift[f"{part}.{joint}.{key}"] = f"{value:.3f} -> {now[joint][key]:.3f}"
     assert not drift, (
         f"envelope drifted > 5% (python scripts/update_envelope.py if intended): {drift}"
     )
