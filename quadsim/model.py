@@ -12,7 +12,7 @@ about +y. All joints are zero with the legs straight down (the ``home`` keyframe
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from xml.etree import ElementTree
 
@@ -33,6 +33,7 @@ from quadsim.params import (
     leg_sign,
     load_params,
 )
+from quadsim.terrain import Terrain
 
 ROBOT_FILE = "quadruped.xml"
 URDF_FILE = "quadruped.urdf"
@@ -473,16 +474,32 @@ def torque_driven(model: mujoco.MjModel) -> mujoco.MjModel:
     return model
 
 
-def compile_scene(params: RobotParams | None = None, actuation: str = "servo") -> mujoco.MjModel:
+def compile_scene(
+    params: RobotParams | None = None, actuation: str = "servo", terrain: Terrain | None = None
+) -> mujoco.MjModel:
     """Compile robot + ground straight from parameters (no files written).
 
     Args:
       params: Robot parameters (default: ``models/quadruped.toml``).
       actuation: One of :data:`ACTUATIONS`.
+      terrain: Slopes, stairs or rough ground added to the scene (quadsim.terrain).
     """
     _check_actuation(actuation)
-    model = scene_spec(build(params)).compile()
+    proto = build(params)
+    spec = scene_spec(proto)
+    if terrain is not None:
+        add_terrain(spec, terrain, proto.params)
+    model = spec.compile()
     return torque_driven(model) if actuation == "torque" else model
+
+
+def add_terrain(spec: mujoco.MjSpec, terrain: Terrain, params: RobotParams) -> None:
+    """Add a terrain's geoms to a scene spec, in its material against the robot's."""
+    material = terrain.spec.material or params.contact.ground_material
+    contact = _contact(
+        params.replace(contact=replace(params.contact, ground_material=material)), load_materials()
+    )
+    terrain.add_to(spec, contact.friction, contact.solref, contact.solimp)
 
 
 def _check_actuation(actuation: str) -> None:
@@ -602,17 +619,25 @@ def write_model(out_dir: str | Path = MODELS_DIR, params: RobotParams | None = N
     return written
 
 
-def load_scene(path: str | Path | None = None, actuation: str = "servo") -> mujoco.MjModel:
+def load_scene(
+    path: str | Path | None = None, actuation: str = "servo", terrain: Terrain | None = None
+) -> mujoco.MjModel:
     """Compile ``models/scene.xml`` (or another scene file) into an MjModel.
 
     Args:
       path: Scene file (default ``models/scene.xml``).
       actuation: One of :data:`ACTUATIONS`; 'torque' turns the servos into motors with
         :func:`torque_driven`.
+      terrain: Slopes, stairs or rough ground added to the scene (its spec is edited).
     """
     _check_actuation(actuation)
     path = Path(path) if path is not None else MODELS_DIR / SCENE_FILE
     if not path.is_file():
         raise ConfigError(f"model file {path} does not exist; run scripts/build_model.py")
-    model = mujoco.MjModel.from_xml_path(str(path))
+    if terrain is None:
+        model = mujoco.MjModel.from_xml_path(str(path))
+    else:
+        spec = mujoco.MjSpec.from_file(str(path))
+        add_terrain(spec, terrain, load_params())
+        model = spec.compile()
     return torque_driven(model) if actuation == "torque" else model

@@ -1,0 +1,260 @@
+"""Terrains as data (``terrains/*.toml``): slopes, stairs and rough ground in the scene.
+
+Each terrain is built into the scene with MjSpec, as static geoms of the world body named
+``terrain_*`` (collision group 0, the ground's), of a material of the material table (steel
+unless the file says otherwise). The controller knows the terrain (perception is out of scope):
+:meth:`Terrain.height` and :meth:`Terrain.normal` are the exact ground under any point, for the
+footholds, the trunk's height and attitude references and the friction cones.
+
+Kinds (x forward from the start, the robot starting at x = 0 facing +x):
+
+* ``flat``: the steel plane;
+* ``slope``: ``run_in`` m of flat ground, then a slope of ``angle`` (rad; negative: down) for
+  ``length`` m, then flat again at the slope's end height; a down slope starts on a platform;
+* ``stairs``: ``run_in`` m of flat, ``steps`` steps of ``rise`` x ``run`` m, then a ``landing``;
+* ``heightfield``: ``run_in`` m of flat, then a seeded random field of ``amplitude`` (peak
+  deviation from its mean) over ``length`` x ``width`` m in cells of ``cell`` m, smoothed over
+  ``smoothing`` cells so a foot is not trapped between cells. The field lies on the floor
+  (heights 0 to about 2 ``amplitude``) and fades in over its first and last 0.5 m.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from quadsim.config import from_mapping, read_toml, spec
+from quadsim.errors import ConfigError
+
+TERRAINS_DIR = Path(__file__).resolve().parent.parent / "terrains"
+KINDS = ("flat", "slope", "stairs", "heightfield")
+"""Terrain kinds."""
+_THICK = 0.5
+"""Thickness of the terrain's boxes below their top [m]."""
+_FADE = 0.5
+"""Distance over which a height field fades in from the floor at its edges [m]."""
+
+
+@dataclass(frozen=True)
+class TerrainSpec:
+    """A terrain file."""
+
+    name: str = "flat"
+    """Name, for summary.json and the logs."""
+    kind: str = field(default="flat", metadata=spec(choices=KINDS))
+    """What the ground is (module docstring)."""
+    material: str = ""
+    """Material of the terrain (models/materials.toml); empty: the scene's ground material."""
+    run_in: float = field(default=2.0, metadata=spec(0.0, 100.0))
+    """Flat ground before the feature [m]."""
+    angle: float = field(default=0.0, metadata=spec(-0.6, 0.6))
+    """Slope angle [rad] (10 deg = 0.174533); negative goes down."""
+    length: float = field(default=6.0, metadata=spec(0.0, 100.0, lo_open=True))
+    """Length of the slope along x, or of the height field [m]."""
+    width: float = field(default=4.0, metadata=spec(0.0, 100.0, lo_open=True))
+    """Width of the terrain's features across y [m]."""
+    steps: int = field(default=5, metadata=spec(1, 100))
+    """Number of stair steps."""
+    rise: float = field(default=0.06, metadata=spec(0.0, 0.5, lo_open=True))
+    """Height of one step [m]."""
+    run: float = field(default=0.30, metadata=spec(0.05, 2.0))
+    """Depth of one step [m]."""
+    landing: float = field(default=3.0, metadata=spec(0.0, 100.0))
+    """Flat top after the stairs [m]."""
+    amplitude: float = field(default=0.02, metadata=spec(0.0, 0.2))
+    """Peak deviation of the height field from its mean [m]."""
+    cell: float = field(default=0.05, metadata=spec(0.01, 1.0))
+    """Height field cell size [m]."""
+    smoothing: int = field(default=2, metadata=spec(0, 20))
+    """Box-filter passes over the random heights (cells) [-]."""
+    seed: int = field(default=0, metadata=spec(0, 2**32 - 1))
+    """Seed of the height field's random numbers (the terrain is reproducible)."""
+
+
+def load_terrain(path: str | Path) -> TerrainSpec:
+    """Load a terrain file; a bare name means ``terrains/<name>.toml``.
+
+    Raises:
+      ConfigError: Unknown key, wrong type or value out of range, naming the field.
+    """
+    path = Path(path)
+    if path.suffix != ".toml" and (path.parent == Path(".") or not path.is_file()):
+        candidate = TERRAINS_DIR / f"{path.name}.toml"
+        if not candidate.exists():
+            known = ", ".join(sorted(p.stem for p in TERRAINS_DIR.glob("*.toml")))
+            raise ConfigError(f"terrain {str(path)!r} not found; shipped terrains: {known}")
+        path = candidate
+    try:
+        return from_mapping(TerrainSpec, read_toml(path))
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
+
+
+class Terrain:
+    """The ground of a terrain: its height and normal anywhere, and its geoms."""
+
+    def __init__(self, spec_: TerrainSpec) -> None:
+        self.spec = spec_
+        self._field: np.ndarray | None = None
+        if spec_.kind == "heightfield":
+            rng = np.random.default_rng(spec_.seed)
+            nx = max(2, int(round(spec_.length / spec_.cell)) + 1)
+            ny = max(2, int(round(spec_.width / spec_.cell)) + 1)
+            h = rng.uniform(-1.0, 1.0, (ny, nx))
+            for _ in range(spec_.smoothing):
+                padded = np.pad(h, 1, mode="edge")
+                h = (
+                    sum(
+                        padded[1 + dy : 1 + dy + ny, 1 + dx : 1 + dx + nx]
+                        for dy in (-1, 0, 1)
+                        for dx in (-1, 0, 1)
+                    )
+                    / 9.0
+                )
+            h -= h.mean()
+            peak = float(np.abs(h).max())
+            h *= spec_.amplitude / peak if peak > 0 else 0.0
+            # The field lies on the floor plane, which would hide its hollows: lift it to
+            # min 0 and fade it in over _FADE m at its edges, so it meets the floor without
+            # a step the robot would trip on.
+            h -= h.min()
+            xs = np.arange(nx) * spec_.cell
+            ys = np.arange(ny) * spec_.cell
+            fx = np.clip(np.minimum(xs, xs[-1] - xs) / _FADE, 0.0, 1.0)
+            fy = np.clip(np.minimum(ys, ys[-1] - ys) / _FADE, 0.0, 1.0)
+            self._field = h * np.outer(fy, fx)
+
+    # -- the ground ---------------------------------------------------------------------
+
+    @property
+    def base(self) -> float:
+        """Height of the ground where the robot starts [m] (a down slope's platform)."""
+        s = self.spec
+        return s.length * math.tan(-s.angle) if s.kind == "slope" and s.angle < 0 else 0.0
+
+    def height(self, x: np.ndarray | float, y: np.ndarray | float) -> np.ndarray:
+        """Ground height under (x, y) [m], vectorised."""
+        x = np.asarray(x, dtype=float)
+        y = np.asarray(y, dtype=float)
+        s = self.spec
+        if s.kind == "flat":
+            return np.zeros(np.broadcast(x, y).shape)
+        if s.kind == "slope":
+            along = np.clip(x - s.run_in, 0.0, s.length)
+            return self.base + along * math.tan(s.angle) + 0.0 * y
+        if s.kind == "stairs":
+            k = np.floor((x - s.run_in) / s.run) + 1
+            top = np.clip(k, 0, s.steps) * s.rise
+            end = s.run_in + s.steps * s.run + s.landing  # the landing's far edge drops
+            return np.where(x < end, top, 0.0) + 0.0 * y
+        return self._field_height(x, y)
+
+    def _field_height(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """The height field as MuJoCo triangulates it (two triangles a cell)."""
+        s, h = self.spec, self._field
+        ny, nx = h.shape
+        u = (x - s.run_in) / s.cell
+        v = (y + s.width / 2) / s.cell
+        inside = (u >= 0) & (u <= nx - 1) & (v >= 0) & (v <= ny - 1)
+        u = np.clip(u, 0, nx - 1 - 1e-9)
+        v = np.clip(v, 0, ny - 1 - 1e-9)
+        i, j = np.floor(v).astype(int), np.floor(u).astype(int)
+        fu, fv = u - j, v - i
+        h00, h01 = h[i, j], h[i, j + 1]
+        h10, h11 = h[i + 1, j], h[i + 1, j + 1]
+        # MuJoCo splits each cell along the diagonal (0,0)-(1,1).
+        lower = fu >= fv
+        z = np.where(
+            lower,
+            h00 + fu * (h01 - h00) + fv * (h11 - h01),
+            h00 + fv * (h10 - h00) + fu * (h11 - h10),
+        )
+        return np.where(inside, z, 0.0)
+
+    def normal(self, x: float, y: float, d: float = 0.01) -> np.ndarray:
+        """Unit ground normal at (x, y) from the heights ``d`` either side, shape (3,)."""
+        gx = (self.height(x + d, y) - self.height(x - d, y)) / (2 * d)
+        gy = (self.height(x, y + d) - self.height(x, y - d)) / (2 * d)
+        n = np.array([-float(gx), -float(gy), 1.0])
+        return n / np.linalg.norm(n)
+
+    def pitch(self, x: float, half_span: float) -> float:
+        """The ground's slope angle along x over a span centred on x [rad] (up positive)."""
+        rise = float(self.height(x + half_span, 0.0) - self.height(x - half_span, 0.0))
+        return math.atan2(rise, 2 * half_span)
+
+    # -- the scene -------------------------------------------------------------------------
+
+    def add_to(self, spec: mujoco.MjSpec, friction, solref, solimp) -> None:
+        """Add the terrain's geoms to a scene spec (priority 1, as the floor)."""
+        s = self.spec
+        half_w = s.width / 2
+
+        def box(name: str, center, half, angle: float = 0.0) -> None:
+            q = [math.cos(angle / 2), 0.0, -math.sin(angle / 2), 0.0]  # about -y: up along +x
+            g = spec.worldbody.add_geom(
+                name=name,
+                type=mujoco.mjtGeom.mjGEOM_BOX,
+                pos=list(center),
+                size=list(half),
+                quat=q,
+                rgba=[0.55, 0.57, 0.6, 1.0],
+            )
+            _contact(g, friction, solref, solimp)
+
+        if s.kind == "slope":
+            a, top = s.angle, s.length * math.tan(abs(s.angle))
+            length = s.length / math.cos(a)
+            cx = s.run_in + s.length / 2
+            cz = self.base + s.length * math.tan(a) / 2
+            # The slab's top face passes through the slope's line.
+            nz = math.cos(a)
+            box("terrain_slope", (cx + _THICK * math.sin(a), 0.0, cz - _THICK * nz),
+                (length / 2, half_w, _THICK), a)  # fmt: skip
+            end_z = self.base + s.length * math.tan(a)
+            if a > 0:
+                box("terrain_top", (s.run_in + s.length + 25.0, 0.0, end_z - _THICK),
+                    (25.0, half_w, _THICK))  # fmt: skip
+            else:
+                box("terrain_platform", (s.run_in / 2 - 10.0, 0.0, top - _THICK),
+                    (s.run_in / 2 + 10.0, half_w, _THICK))  # fmt: skip
+        elif s.kind == "stairs":
+            for k in range(s.steps):
+                x0 = s.run_in + k * s.run
+                last = k == s.steps - 1
+                depth = s.run + (s.landing if last else 0.0)
+                z = (k + 1) * s.rise
+                box(f"terrain_step{k}", (x0 + depth / 2, 0.0, z / 2), (depth / 2, half_w, z / 2))
+        elif s.kind == "heightfield":
+            h = self._field
+            ny, nx = h.shape
+            lo, hi = float(h.min()), float(h.max())
+            span = max(hi - lo, 1e-6)
+            name = "terrain_field"
+            spec.add_hfield(
+                name=name,
+                size=[(nx - 1) * s.cell / 2, (ny - 1) * s.cell / 2, span, 0.05],
+                nrow=ny,
+                ncol=nx,
+                userdata=((h - lo) / span).ravel().tolist(),
+            )
+            g = spec.worldbody.add_geom(
+                name="terrain_field",
+                type=mujoco.mjtGeom.mjGEOM_HFIELD,
+                hfieldname=name,
+                pos=[s.run_in + (nx - 1) * s.cell / 2, 0.0, lo],
+                rgba=[0.55, 0.57, 0.6, 1.0],
+            )
+            _contact(g, friction, solref, solimp)
+
+
+def _contact(g, friction, solref, solimp) -> None:
+    g.priority = 1
+    g.condim = 3
+    g.friction = list(friction)
+    g.solref = list(solref)
+    g.solimp = list(solimp)
