@@ -7,11 +7,15 @@ start-up, ``gait.start_time``) unless told otherwise.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from quadsim.params import GRAVITY, JOINTS, LEGS
 from quadsim.sim import Record
+
+if TYPE_CHECKING:
+    from quadsim.terrain import Terrain
 
 
 def gait_window(rec: Record, skip_cycles: float | None = None) -> slice:
@@ -190,11 +194,31 @@ def _joint_dict(rec: Record, w: slice) -> dict[str, dict[str, float]]:
     return out
 
 
-def summary(rec: Record, mass: float) -> dict:
-    """The figures ``summary.json`` holds (see scripts/run_trot.py)."""
+def ground_pitch(terrain: Terrain, x: np.ndarray, half_span: float) -> np.ndarray:
+    """The ground's slope under x over a span of 2 ``half_span`` [rad], REP 103 sign.
+
+    Uphill along +x is a negative pitch, as a trunk with its nose up.
+    """
+    rise = terrain.height(x + half_span, 0.0 * x) - terrain.height(x - half_span, 0.0 * x)
+    return -np.arctan2(rise, 2 * half_span)
+
+
+def summary(rec: Record, mass: float, terrain: Terrain | None = None) -> dict:
+    """The figures ``summary.json`` holds (see scripts/run_trot.py).
+
+    On a ``terrain`` the tilt warning reads the trunk's pitch relative to the ground's slope
+    over the trunk's length, and the clearance is taken above the ground under the trunk.
+    """
     steady = steady_window(rec)
     w = steady if steady is not None else gait_window(rec)
     roll, pitch = roll_pitch(rec)
+    x = rec.trunk_pos[:, 0]
+    if terrain is not None:
+        under = terrain.height(x, rec.trunk_pos[:, 1])
+        slope = ground_pitch(terrain, x, rec.meta["hip_x_m"])
+    else:
+        under, slope = np.zeros_like(x), np.zeros_like(x)
+    relative = pitch - slope
     speed = mean_speed(rec, w)
     track = np.degrees(tracking_rms(rec, w))
     warnings = []
@@ -233,9 +257,12 @@ def summary(rec: Record, mass: float) -> dict:
             f"joint tracking error up to {track.max():.2f} deg RMS "
             f"({JOINTS[int(track.argmax())]}): the joints do not follow the gait"
         )
-    tilt = max(np.degrees(np.abs(roll[w]).max()), np.degrees(np.abs(pitch[w]).max()))
+    tilt = max(np.degrees(np.abs(roll[w]).max()), np.degrees(np.abs(relative[w]).max()))
     if tilt > 10.0:
-        warnings.append(f"trunk tilts up to {tilt:.1f} deg: the robot is not walking steadily")
+        warnings.append(
+            f"trunk tilts up to {tilt:.1f} deg (pitch relative to the ground's slope): the "
+            "robot is not walking steadily"
+        )
     return {
         "warnings": warnings,
         "gait": rec.gait.name,
@@ -258,7 +285,13 @@ def summary(rec: Record, mass: float) -> dict:
         "commanded_speed_mps": commanded,
         "max_abs_roll_deg": float(np.degrees(np.abs(roll[w]).max())),
         "max_abs_pitch_deg": float(np.degrees(np.abs(pitch[w]).max())),
+        "max_abs_pitch_from_ground_deg": float(np.degrees(np.abs(relative[w]).max())),
         "min_trunk_height_m": float(rec.trunk_pos[w, 2].min()),
+        "terrain": terrain.spec.name if terrain is not None else rec.meta.get("terrain", "flat"),
+        # Trunk origin: gained from the first sample to the last, and least above the ground
+        # directly under it over the whole run.
+        "trunk_rise_m": float(rec.trunk_pos[-1, 2] - rec.trunk_pos[0, 2]),
+        "min_trunk_clearance_m": float((rec.trunk_pos[:, 2] - under).min()),
         "weight_balance": weight_balance(rec, mass, w),
         "joints": _joint_dict(rec, w),
         "whole_run": _joint_dict(rec, slice(None)),

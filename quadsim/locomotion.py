@@ -27,6 +27,7 @@ from quadsim.params import RobotParams
 
 if TYPE_CHECKING:
     from quadsim.mission import Mission, Plan
+    from quadsim.terrain import Terrain
 
 ACTUATION = {"model": "torque", "servo": "servo"}
 """The scene each control mode needs (``quadsim.model.ACTUATIONS``)."""
@@ -81,6 +82,7 @@ def run_gait(
     on_chunk: Callable[[sim.Record], None] | None = None,
     check_fall: bool = True,
     plan: Plan | None = None,
+    terrain: Terrain | None = None,
 ) -> sim.Record:
     """Simulate ``gait`` in its control mode on a scene built for that mode.
 
@@ -96,6 +98,8 @@ def run_gait(
       on_chunk: Called with each simulated chunk.
       check_fall: Stop when the trunk falls to the ground.
       plan: A mission's references (model mode only; ``gait`` is then ``plan.gait``).
+      terrain: The terrain the scene was built with (:func:`scene`); model mode only, but
+        for the flat one. The record's meta gets its name and the trunk's least clearance.
 
     Raises:
       ConfigError: Bad arguments, before anything runs.
@@ -104,7 +108,13 @@ def run_gait(
     mode = check_mode(mode if mode is not None else gait.control.mode)
     gain_scale = check_gain_scale(gain_scale)
     gait = dataclasses.replace(gait, control=dataclasses.replace(gait.control, mode=mode))
+    uneven = terrain is not None and terrain.spec.kind != "flat"
     if mode == "servo":
+        if uneven:
+            raise ConfigError(
+                f"terrain {terrain.spec.name!r}: the servo mode replays fixed setpoints and "
+                "cannot follow the ground; use --control model, or --terrain flat"
+            )
         if push is not None:
             raise ConfigError("push: the servo mode replays fixed setpoints; use --control model")
         if plan is not None:
@@ -125,11 +135,13 @@ def run_gait(
         from quadsim.control.model_controller import ModelController, crouch_pose, stand_pose
         from quadsim.mission import CROUCH_KNEE
 
-        controller = ModelController(gait, gain_scale=gain_scale, plan=plan)
+        controller = ModelController(gait, gain_scale=gain_scale, plan=plan, terrain=terrain)
+        ground = float(terrain.height(0.0, 0.0)) if uneven else 0.0
+        r = params.leg.foot_radius
         if plan is not None and plan.crouch:
-            qpos0 = crouch_pose(model, gait, params.leg.foot_radius, CROUCH_KNEE)
+            qpos0 = crouch_pose(model, gait, r, CROUCH_KNEE, ground)
         else:
-            qpos0 = stand_pose(model, gait, params.leg.foot_radius)
+            qpos0 = stand_pose(model, gait, r, ground)
         rec = loop.run(
             model,
             controller,
@@ -140,8 +152,13 @@ def run_gait(
             on_chunk=on_chunk,
             check_fall=check_fall,
             push=push,
+            terrain=terrain if uneven else None,
         )
     rec.meta.update({"control_mode": mode, "gain_scale": gain_scale})
+    rec.meta["terrain"] = terrain.spec.name if terrain is not None else "flat"
+    if uneven and len(rec):
+        under = terrain.height(rec.trunk_pos[:, 0], rec.trunk_pos[:, 1])
+        rec.meta["min_trunk_clearance_m"] = float((rec.trunk_pos[:, 2] - under).min())
     if plan is not None:
         steady = plan.steady
         rec.meta["phases"] = [list(p) for p in plan.phases]
@@ -168,15 +185,20 @@ def mission_plan(mission: Mission, model: mujoco.MjModel, params: RobotParams) -
     )
 
 
-def scene(params: RobotParams | None, mode: str, committed: bool) -> mujoco.MjModel:
+def scene(
+    params: RobotParams | None, mode: str, committed: bool, terrain: Terrain | None = None
+) -> mujoco.MjModel:
     """The scene for a control mode.
 
     Args:
       params: Parameters to compile from (ignored when ``committed``).
       mode: 'model' or 'servo'.
       committed: Load ``models/scene.xml`` (the default parameters) instead of compiling.
+      terrain: Added to the scene (none or flat: the steel plane alone).
     """
     actuation = ACTUATION[check_mode(mode)]
+    if terrain is not None and terrain.spec.kind == "flat":
+        terrain = None
     if committed:
-        return model_mod.load_scene(actuation=actuation)
-    return model_mod.compile_scene(params, actuation=actuation)
+        return model_mod.load_scene(actuation=actuation, terrain=terrain)
+    return model_mod.compile_scene(params, actuation=actuation, terrain=terrain)

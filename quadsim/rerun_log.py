@@ -77,6 +77,56 @@ def _xyzw(quat_wxyz: np.ndarray) -> np.ndarray:
     return np.asarray(quat_wxyz)[..., [1, 2, 3, 0]]
 
 
+def _log_terrain(rec_stream: rr.RecordingStream, model: mujoco.MjModel) -> None:
+    """The terrain's geoms (``terrain_*``, quadsim.terrain) as boxes and height-field meshes."""
+    for g in range(model.ngeom):
+        name = model.geom(g).name
+        if not name.startswith("terrain_"):
+            continue
+        color = (np.asarray(model.geom_rgba[g]) * 255).astype(np.uint8)
+        if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:
+            rec_stream.log(
+                f"world/terrain/{name}",
+                rr.Boxes3D(
+                    centers=[model.geom_pos[g]],
+                    half_sizes=[model.geom_size[g]],
+                    quaternions=[rr.Quaternion(xyzw=_xyzw(model.geom_quat[g]))],
+                    colors=[color],
+                    fill_mode="solid",
+                ),
+                static=True,
+            )
+        elif model.geom_type[g] == mujoco.mjtGeom.mjGEOM_HFIELD:
+            verts, faces = hfield_mesh(model, g)
+            rec_stream.log(
+                f"world/terrain/{name}",
+                rr.Mesh3D(vertex_positions=verts, triangle_indices=faces, albedo_factor=color),
+                static=True,
+            )
+
+
+def hfield_mesh(model: mujoco.MjModel, geom: int) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (n, 3) [m] and triangles (m, 3) of a height-field geom's top, world frame.
+
+    MuJoCo's layout: row i of the data at y = -size[1] + 2 size[1] i / (nrow - 1), column j at
+    x likewise, height data * size[2] above the geom (an unrotated one, as the terrain's).
+    """
+    h = model.geom_dataid[geom]
+    nrow, ncol = int(model.hfield_nrow[h]), int(model.hfield_ncol[h])
+    sx, sy, sz, _ = model.hfield_size[h]
+    adr = model.hfield_adr[h]
+    z = model.hfield_data[adr : adr + nrow * ncol].reshape(nrow, ncol) * sz
+    xs = np.linspace(-sx, sx, ncol)
+    ys = np.linspace(-sy, sy, nrow)
+    gx, gy = np.meshgrid(xs, ys)
+    verts = np.stack([gx, gy, z], axis=-1).reshape(-1, 3) + model.geom_pos[geom]
+    idx = np.arange(nrow * ncol).reshape(nrow, ncol)
+    a, b = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel()
+    c, d = idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
+    faces = np.concatenate([np.stack([a, b, d], 1), np.stack([a, d, c], 1)])
+    return verts.astype(np.float32), faces.astype(np.uint32)
+
+
 def log_static(rec_stream: rr.RecordingStream, model: mujoco.MjModel) -> None:
     """Meshes of the robot (in their bodies) and the ground."""
     rec_stream.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
@@ -87,6 +137,7 @@ def log_static(rec_stream: rr.RecordingStream, model: mujoco.MjModel) -> None:
         ),
         static=True,
     )
+    _log_terrain(rec_stream, model)
     for g in _visual_geoms(model):
         body = model.body(model.geom_bodyid[g]).name
         name = model.geom(g).name or f"geom{g}"

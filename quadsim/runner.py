@@ -9,6 +9,7 @@ succeeded; a run that fails keeps what it recorded as ``<name>.INCOMPLETE.mcap``
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import sys
@@ -30,6 +31,7 @@ from quadsim.params import DEFAULT_PARAMS_PATH, RobotParams, load_params
 if TYPE_CHECKING:
     from quadsim import rerun_log
     from quadsim.mission import Mission
+    from quadsim.terrain import Terrain
 
 OUR_FILES = (
     "summary.json",
@@ -136,19 +138,22 @@ class _Progress:
             print(file=sys.stderr)
 
 
-def load_model(params_path: Path | None, mode: str = "servo") -> tuple[mujoco.MjModel, RobotParams]:
+def load_model(
+    params_path: Path | None, mode: str = "servo", terrain: Terrain | None = None
+) -> tuple[mujoco.MjModel, RobotParams]:
     """The committed scene for the default parameters; otherwise one compiled from the file.
 
     Args:
       params_path: Robot parameter file, or None for ``models/quadruped.toml``.
       mode: Control mode ('servo' or 'model'): which actuators the scene has.
+      terrain: Added to the scene (quadsim.terrain).
     """
     if params_path is None or Path(params_path).resolve() == DEFAULT_PARAMS_PATH.resolve():
-        return locomotion.scene(None, mode, committed=True), load_params()
+        return locomotion.scene(None, mode, committed=True, terrain=terrain), load_params()
     params = load_params(params_path)
     try:
         check_params_files(params)
-        return locomotion.scene(params, mode, committed=False), params
+        return locomotion.scene(params, mode, committed=False, terrain=terrain), params
     except ConfigError as exc:
         raise ConfigError(f"{params_path}: {exc}") from None
     except ValueError as exc:  # MuJoCo's compiler rejects the model these parameters describe
@@ -340,6 +345,7 @@ def run(
     gain_scale: float = 1.0,
     push: tuple[float, np.ndarray] | None = None,
     mission: Mission | None = None,
+    terrain: Terrain | None = None,
 ) -> RunResult:
     """Simulate ``gait`` for ``duration`` seconds and write the logs into ``out_dir``.
 
@@ -348,7 +354,8 @@ def run(
     on the trunk (3,) [N s]), model mode only. With a ``mission`` (model mode) the gait and
     the duration are the mission's (``gait`` and ``duration`` are ignored: pass None). Files
     are named after the gait or the mission (``trot.mcap``, ``standard.mcap``) unless
-    ``name`` says otherwise.
+    ``name`` says otherwise. ``terrain`` (model mode, but for the flat one) is built into the
+    scene; the summary then measures the trunk's clearance above it.
 
     Raises:
       ConfigError / ReachError: Bad input, before anything runs or is written.
@@ -370,7 +377,12 @@ def run(
             raise ConfigError(f"--push time = {push[0]!r} s; valid range [0, {duration:g}) s")
         if not np.all(np.isfinite(push[1])) or np.abs(push[1]).max() > 1000.0:
             raise ConfigError(f"--push impulse = {push[1].tolist()} N s; valid range [-1000, 1000]")
-    model, params = load_model(params_path, mode)
+    if terrain is not None and terrain.spec.kind != "flat" and mode != "model":
+        raise ConfigError(
+            f"--terrain {terrain.spec.name}: the servo mode replays fixed setpoints and cannot "
+            "follow the ground; use --control model, or --terrain flat"
+        )
+    model, params = load_model(params_path, mode, terrain)
     plan = None
     if mission is not None:
         if mode != "model":
@@ -403,9 +415,7 @@ def run(
         out_dir,
         name,
         model,
-        mcap_metadata={"gait": gait.name, "duration_s": duration, "control_mode": mode}
-        if write_mcap
-        else None,
+        mcap_metadata=_mcap_metadata(gait, duration, mode, terrain) if write_mcap else None,
         rerun=write_rerun,
         sample_period=float(model.opt.timestep) * record_every,
         spawn=spawn,
@@ -435,11 +445,12 @@ def run(
             record_every=record_every,
             on_chunk=chunk_done,
             plan=plan,
+            terrain=terrain,
         )
         wall["simulate"] = time.perf_counter() - t_sim
         t = time.perf_counter()
         # Before any file gets its final name: a run whose summary fails is incomplete.
-        summ = analysis.summary(record, params.mass.total)
+        summ = analysis.summary(record, params.mass.total, terrain)
         wall["summary"] = time.perf_counter() - t
     except BaseException:
         bar.close()
@@ -459,6 +470,17 @@ def run(
     paths["summary"] = summary_path
     wall["summary"] += time.perf_counter() - t
     return RunResult(record=record, summary=summ, paths=paths, wall_s=wall)
+
+
+def _mcap_metadata(
+    gait: gait_mod.Gait, duration: float, mode: str, terrain: Terrain | None
+) -> dict:
+    """The run's MCAP metadata; a terrain's whole file, so the scene can be rebuilt."""
+    meta = {"gait": gait.name, "duration_s": duration, "control_mode": mode, "terrain": "flat"}
+    if terrain is not None:
+        meta["terrain"] = terrain.spec.name
+        meta.update({f"terrain.{k}": v for k, v in dataclasses.asdict(terrain.spec).items()})
+    return meta
 
 
 def format_table(summ: dict) -> str:

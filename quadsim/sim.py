@@ -269,9 +269,13 @@ def check_chunk(
     qvel: np.ndarray,
     times: np.ndarray,
     layout: SensorLayout,
-    min_trunk_height: float,
+    min_trunk_height: float | np.ndarray,
 ) -> None:
-    """Raise SimulationError naming the first bad time and joint or body of a chunk."""
+    """Raise SimulationError naming the first bad time and joint or body of a chunk.
+
+    ``min_trunk_height`` is a height [m], or one per row (the ground under the trunk plus the
+    clearance, on a terrain).
+    """
     bad_rows = ~(np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1))
     fast = np.abs(qvel) > 1e3  # [rad/s or m/s]: far beyond any drive, a diverging solve
     bad_rows |= fast.any(axis=1)
@@ -294,12 +298,13 @@ def check_chunk(
             f"MuJoCo warned during t = {times[0]:.4f}..{times[-1]:.4f} s: {kinds}",
             time_s=float(times[0]),
         )
-    low = qpos[:, 2] < min_trunk_height
+    floor = np.broadcast_to(min_trunk_height, qpos[:, 2].shape)
+    low = qpos[:, 2] < floor
     if low.any():
         k = int(np.argmax(low))
         raise SimulationError(
-            f"the trunk hit the ground at t = {times[k]:.4f} s (trunk height "
-            f"{qpos[k, 2]:.3f} m < {min_trunk_height:.3f} m): the robot fell",
+            f"the trunk hit the ground at t = {times[k]:.4f} s, x = {qpos[k, 0]:.3f} m (trunk "
+            f"height {qpos[k, 2]:.3f} m < {floor[k]:.3f} m): the robot fell",
             time_s=float(times[k]),
         )
 

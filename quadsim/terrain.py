@@ -35,6 +35,8 @@ KINDS = ("flat", "slope", "stairs", "heightfield")
 """Terrain kinds."""
 _THICK = 0.5
 """Thickness of the terrain's boxes below their top [m]."""
+EDGE_MARGIN = 0.03
+"""Least distance from a foot's rim to a stair's edge at a foothold [m]."""
 _FADE = 0.5
 """Distance over which a height field fades in from the floor at its edges [m]."""
 
@@ -157,8 +159,8 @@ class Terrain:
         """The height field as MuJoCo triangulates it (two triangles a cell)."""
         s, h = self.spec, self._field
         ny, nx = h.shape
-        u = (x - s.run_in) / s.cell
-        v = (y + s.width / 2) / s.cell
+        u = np.nan_to_num((x - s.run_in) / s.cell, nan=-1.0)
+        v = np.nan_to_num((y + s.width / 2) / s.cell, nan=-1.0)
         inside = (u >= 0) & (u <= nx - 1) & (v >= 0) & (v <= ny - 1)
         u = np.clip(u, 0, nx - 1 - 1e-9)
         v = np.clip(v, 0, ny - 1 - 1e-9)
@@ -175,8 +177,40 @@ class Terrain:
         )
         return np.where(inside, z, 0.0)
 
+    def safe_x(
+        self, x: np.ndarray, foot_radius: float, side: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Foothold x moved off the stairs' edges [m], vectorised.
+
+        A foot centre within ``foot_radius + EDGE_MARGIN`` of a riser would land on a nose or
+        against a face: it moves to that distance before the edge or after it, the nearer
+        side, or the side ``side`` holds (-1 before, +1 after, 0 not chosen yet; updated in
+        place, so a foothold drifting over an edge during a swing keeps its side instead of
+        jumping across). On other kinds x is returned as it is.
+        """
+        x = np.array(x, dtype=float)
+        s = self.spec
+        if s.kind != "stairs":
+            return x
+        margin = foot_radius + EDGE_MARGIN
+        k = np.clip(np.round((x - s.run_in) / s.run), 0, s.steps - 1)
+        edge = s.run_in + k * s.run
+        near = np.abs(x - edge) < margin
+        nearest = np.where(x >= edge, 1.0, -1.0)
+        if side is None:
+            chosen = nearest
+        else:
+            side[:] = np.where(near & (side == 0), nearest, side)
+            chosen = np.where(side == 0, nearest, side)
+        return np.where(near, edge + chosen * margin, x)
+
     def normal(self, x: float, y: float, d: float = 0.01) -> np.ndarray:
-        """Unit ground normal at (x, y) from the heights ``d`` either side, shape (3,)."""
+        """Unit ground normal at (x, y) from the heights ``d`` either side, shape (3,).
+
+        Stairs are level everywhere a foot may stand (:meth:`safe_x`): their normal is +z.
+        """
+        if self.spec.kind in ("flat", "stairs"):
+            return np.array([0.0, 0.0, 1.0])
         gx = (self.height(x + d, y) - self.height(x - d, y)) / (2 * d)
         gy = (self.height(x, y + d) - self.height(x, y - d)) / (2 * d)
         n = np.array([-float(gx), -float(gy), 1.0])

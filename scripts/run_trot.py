@@ -18,6 +18,7 @@ from quadsim.errors import ConfigError
 from quadsim.gait import load_gait
 from quadsim.mission import load_mission
 from quadsim.runner import format_table, run
+from quadsim.terrain import Terrain, load_terrain
 
 DEFAULT_OUT = Path("runs/trot")
 
@@ -69,6 +70,12 @@ def _parser() -> ArgumentParser:
         help="mission file or shipped mission name (missions/*.toml): stand up, gaits, speed "
         "changes, stop in one run; sets the gait and the duration",
     )
+    p.add_argument(
+        "--terrain",
+        default="flat",
+        help="terrain file or shipped terrain name (terrains/*.toml: flat, slope_up, "
+        "slope_down, stairs, rough); model control (flat)",
+    )
     p.add_argument("--quiet", action="store_true", help="no table, no progress bar")
     return p
 
@@ -116,6 +123,7 @@ def main(argv: list[str] | None = None) -> int:
             step_height=args.step_height,
         )
         push = _push(args.push)
+        terrain = Terrain(load_terrain(args.terrain))
         result = run(
             gait,
             duration,
@@ -132,6 +140,7 @@ def main(argv: list[str] | None = None) -> int:
             gain_scale=args.gain_scale,
             push=push,
             mission=mission,
+            terrain=terrain,
         )
         if not args.quiet:
             print(format_table(result.summary))

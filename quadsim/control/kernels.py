@@ -166,6 +166,7 @@ def wrench(
     pos: np.ndarray,
     vel: np.ndarray,
     rot: np.ndarray,
+    r_des: np.ndarray,
     omega_body: np.ndarray,
     com: np.ndarray,
     p_ref: np.ndarray,
@@ -193,7 +194,8 @@ def wrench(
 
     m (a_cmd + Kp e_p + Kd e_v + g) from the trunk's position and velocity errors (the
     reference ``p_ref`` advances at the command, kept within ``pos_limit`` of the trunk),
-    I (Kp e_R - Kd omega) from its attitude (level, heading along x), and the swinging legs'
+    I (Kp e_R - Kd omega) from its attitude (``r_des``: heading along x, level or pitched
+    with the ground), and the swinging legs'
     own acceleration relative to the trunk with its moment about the CoM. ``sway`` (3, 3) is
     the body sway's offset, velocity and acceleration; ``p_ref[2]``, ``vz_ref`` and
     ``az_ref`` the height reference and its derivatives.
@@ -207,8 +209,13 @@ def wrench(
         )
         acc += sway[2, a] + (a_cmd if a == 0 else (az_ref if a == 2 else 0.0))
         out[a] = mass * (acc + (gravity if a == 2 else 0.0))
-    # Attitude error of a level trunk heading along x: vee(R^T - R) / 2, world frame.
-    err = (rot[1, 2] - rot[2, 1], rot[2, 0] - rot[0, 2], rot[0, 1] - rot[1, 0])
+    # Attitude error vee(M - M^T) / 2 with M = R_des R^T (the rotation still to go), world
+    # frame; R_des = I gives vee(R^T - R) / 2.
+    m = np.empty((3, 3))
+    for r in range(3):
+        for c in range(3):
+            m[r, c] = r_des[r, 0] * rot[c, 0] + r_des[r, 1] * rot[c, 1] + r_des[r, 2] * rot[c, 2]
+    err = (m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1])
     omega = np.empty(3)
     _matvec(rot, omega_body, omega)
     alpha = np.empty(3)

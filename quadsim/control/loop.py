@@ -29,6 +29,7 @@ from quadsim.kinematics import LegGeometry, inverse_kinematics
 from quadsim.model import rotor_inertia
 from quadsim.params import JOINTS, LEGS
 from quadsim.sim import Record, SensorLayout, check_chunk, record_buffers, store_sensors
+from quadsim.terrain import Terrain
 
 
 def steps_per_tick(model: mujoco.MjModel, rate_hz: float) -> int:
@@ -82,6 +83,7 @@ def run(
     on_chunk: Callable[[Record], None] | None = None,
     check_fall: bool = True,
     push: tuple[float, np.ndarray] | None = None,
+    terrain: Terrain | None = None,
 ) -> Record:
     """Simulate ``duration`` seconds with ``controller`` driving the joints.
 
@@ -97,6 +99,7 @@ def run(
       check_fall: Stop when the trunk falls to the ground.
       push: (time [s], impulse on the trunk, world frame (3,) [N s]): applied as a constant
         force over the control tick that starts at that time.
+      terrain: The ground of the scene: a fall is the trunk reaching the ground under it.
 
     Returns:
       The whole record.
@@ -197,14 +200,10 @@ def run(
         ]
         if failure is None:
             try:
-                check_chunk(
-                    warned,
-                    qpos_like,
-                    qvel_like,
-                    time[start : start + n],
-                    checked,
-                    min_height,
-                )
+                floor = min_height
+                if terrain is not None and check_fall:
+                    floor = min_height + terrain.height(qpos_like[:, 0], qpos_like[:, 1])
+                check_chunk(warned, qpos_like, qvel_like, time[start : start + n], checked, floor)
                 if n < stop - start or not np.isfinite(data.qacc).all():
                     raise SimulationError(
                         f"simulation diverged at t = {k * dt:.4f} s: non-finite accelerations",
@@ -247,6 +246,8 @@ def run(
         "model": model.names[: model.names.index(b"\0")].decode() if model.names else "",
         "record_every": record_every,
         "control_rate_hz": 1.0 / (sub * dt),
+        # Half the hips' fore-aft spacing: the span over which a ground's slope is read.
+        "hip_x_m": float(np.mean([abs(g.hip[0]) for g in geoms.values()])),
         "torque_limit_Nm": model.actuator_forcerange[act, 1].tolist(),
         "rotor_inertia_kgm2": dict(zip(JOINTS, rotor_inertia(model).tolist(), strict=True)),
     }

@@ -16,6 +16,16 @@ Built the way MIT Cheetah 3's balance controller and its successors are (docs/co
 
 State comes from the simulator (the trunk's pose and twist, joint angles and rates, foot
 touch sensors): estimation is outside this controller's scope.
+
+On a terrain (:mod:`quadsim.terrain`, known exactly: perception is out of scope too) the
+footholds lie on the ground under them, the swing apex clears the highest ground along the
+step, the trunk's height and pitch references follow the ground where the feet last stood
+(the lower foot of the front pair and of the rear pair, through a critically damped filter of
+``GROUND_FILTER`` s, so a stair's step becomes a smooth ramp the height feedback can follow),
+and each stance foot's friction pyramid is set on the ground normal where it lands. The
+ground under the feet, not under the hips: on stairs a hip is often above the next step while
+its foot still stands on the one below, and a reference from the hips would stretch that leg
+to its singular straight pose.
 """
 
 from __future__ import annotations
@@ -40,6 +50,7 @@ from quadsim.params import GRAVITY, JOINTS, LEGS
 
 if TYPE_CHECKING:
     from quadsim.mission import Plan
+    from quadsim.terrain import Terrain
 
 STANCE, SWING, SEEK = kernels.STANCE, kernels.SWING, kernels.SEEK
 """Leg states: supporting, flying along its planned path, searching for a late ground."""
@@ -47,6 +58,14 @@ STANCE, SWING, SEEK = kernels.STANCE, kernels.SWING, kernels.SEEK
 TOUCHDOWN_TOLERANCE = 0.02
 """A foot this close above its planned foothold at the end of its flight is taken to be on the
 ground (its contact force builds up as the stance force ramps in) [m]."""
+
+GROUND_FILTER = 0.15
+"""Time constant of the ground reference (trunk height and pitch) [s]: with the height gain
+of 400 s^-2, a 3 cm step of the reference would ask 300 N at once; filtered twice over 0.15 s
+it asks at most 1.3 m/s^2, some 35 N."""
+PATH_SAMPLES = 16
+"""Points of the straight line lift-off to foothold at which the swing apex checks the
+ground [-]."""
 
 _COLS = 21
 """Columns of a swing table row: foot position (3), velocity (3), q (3), qd (3), tau (3), and
@@ -57,6 +76,12 @@ in the world frame (3)."""
 def _yaw_rotation(yaw: float) -> np.ndarray:
     c, s = math.cos(yaw), math.sin(yaw)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _pitch_rotation(pitch: float) -> np.ndarray:
+    """Rotation about +y by -pitch: the nose up by ``pitch`` [rad] (REP 103's pitch is -)."""
+    c, s = math.cos(pitch), math.sin(pitch)
+    return np.array([[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]])
 
 
 def neutral_feet(gait: Gait, geoms: dict[str, LegGeometry]) -> np.ndarray:
@@ -80,19 +105,25 @@ def crouch_height(geom: LegGeometry, knee: float) -> float:
     return math.sqrt(geom.thigh**2 + geom.calf**2 + 2 * geom.thigh * geom.calf * math.cos(knee))
 
 
-def crouch_pose(model: mujoco.MjModel, gait: Gait, foot_radius: float, knee: float) -> np.ndarray:
+def crouch_pose(
+    model: mujoco.MjModel, gait: Gait, foot_radius: float, knee: float, ground: float = 0.0
+) -> np.ndarray:
     """Generalised positions folded: knees at ``knee``, feet under the hips on the ground."""
     geom = LegGeometry.from_model(model, LEGS[0])
-    return stand_pose(model, replace(gait, stance_height=crouch_height(geom, knee)), foot_radius)
+    folded = replace(gait, stance_height=crouch_height(geom, knee))
+    return stand_pose(model, folded, foot_radius, ground)
 
 
-def stand_pose(model: mujoco.MjModel, gait: Gait, foot_radius: float) -> np.ndarray:
+def stand_pose(
+    model: mujoco.MjModel, gait: Gait, foot_radius: float, ground: float = 0.0
+) -> np.ndarray:
     """Generalised positions standing level, every foot at its neutral point on flat ground.
 
     Args:
       model: A quadsim scene.
       gait: Gives the stance height and the neutral points.
       foot_radius: Radius of the feet [m]: the foot centres stand this high.
+      ground: Height of the flat ground the robot stands on [m] (a terrain's start).
 
     Returns:
       qpos, shape (nq,).
@@ -104,7 +135,7 @@ def stand_pose(model: mujoco.MjModel, gait: Gait, foot_radius: float) -> np.ndar
     feet = neutral_feet(gait, geoms)
     qpos = model.key("home").qpos.copy()
     # Trunk origin height that puts the foot centres at foot_radius.
-    qpos[2] = foot_radius - float(np.mean(feet[:, 2]))
+    qpos[2] = ground + foot_radius - float(np.mean(feet[:, 2]))
     for i, leg in enumerate(LEGS):
         q = inverse_kinematics(geoms[leg], feet[i] - geoms[leg].hip, knee=gait.knee)
         for k, role in enumerate(("abduction", "hip", "knee")):
@@ -123,6 +154,7 @@ class ModelController(Controller):
         gain_scale: float = 1.0,
         command: SpeedCommand | None = None,
         plan: Plan | None = None,
+        terrain: Terrain | None = None,
     ) -> None:
         """Set up the controller for ``gait``.
 
@@ -134,12 +166,14 @@ class ModelController(Controller):
           command: Forward speed profile (default: the gait's speed after its start-up).
           plan: A mission's references (speed, trunk height, when to step); it replaces
             ``command``. Default: stand, then step from the gait's start time on.
+          terrain: The ground the robot walks on (default: the flat floor).
         """
         super().__init__()
         self.gait = gait
         self.config = config if config is not None else gait.control
         self.gains = self.config.gains.scaled(gain_scale)
         self.plan = plan
+        self.terrain = terrain if terrain is not None and terrain.spec.kind != "flat" else None
         if plan is not None:
             command = plan.command
         self.command = command if command is not None else SpeedCommand.for_gait(gait)
@@ -181,8 +215,25 @@ class ModelController(Controller):
         self.z_ref = self.foot_radius - float(np.mean(self.neutral[:, 2]))
         self.p_ref = np.array([data.qpos[0], data.qpos[1], self.z_ref])
         self.v_ref = np.zeros(3)
-        mu = float(model.geom("floor").friction[0]) * cfg.friction_margin
+        # The least friction of the grounds the feet may stand on.
+        grounds = [g for g in range(model.ngeom) if model.geom_bodyid[g] == 0]
+        mu = float(model.geom_friction[grounds, 0].min()) * cfg.friction_margin
         self.qp = ForceQP(mu, cfg.force_min, cfg.force_max)
+        self.r_des = np.eye(3)
+        """Desired trunk orientation: heading along x, pitched with the ground."""
+        self.ground = np.zeros(4)
+        """Ground height where each foot last stood [m]."""
+        self.level = np.zeros(3)
+        """Ground level the trunk height follows, its rate and acceleration [m, m/s, m/s^2]."""
+        self.tilt = np.zeros(2)
+        """Ground pitch the trunk follows and its rate [rad, rad/s]."""
+        self.pitch_des = 0.0
+        self.edge_side = np.zeros(4)
+        """Side of a stair's edge each foothold keeps during its flight (Terrain.safe_x)."""
+        self._was_stance = np.ones(4, dtype=bool)
+        front = self.hips[:, 0] > 0
+        self._front, self._rear = front, ~front
+        self._span = float(self.hips[front, 0].mean() - self.hips[~front, 0].mean())
         self.kp_p, self.kd_p = np.array(k.trunk_kp), np.array(k.trunk_kd)
         self.kp_r, self.kd_r = np.array(k.attitude_kp), np.array(k.attitude_kd)
         self.kp_s = np.tile(k.swing_kp, 4)
@@ -217,6 +268,13 @@ class ModelController(Controller):
         self.mid_swing = (1.0 + gait.duty_factor) / 2
         self.sway_state = np.zeros((3, 3))
         """Body sway: offset, velocity, acceleration of the trunk reference (rows), world."""
+        if self.terrain is not None:
+            self.footholds[:] = data.site_xpos[self.sites]
+            self.ground[:] = self.footholds[:, 2] - self.foot_radius
+            self.level[0], self.tilt[0] = self._ground_targets(data)
+            self.pitch_des = self.tilt[0]
+            self.r_des = _pitch_rotation(self.pitch_des)
+            self.qp.set_normals(self._normals(data))
 
     def _composite_inertia(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
         """Inertia of the whole robot about its CoM in the trunk frame, at the initial pose."""
@@ -254,6 +312,12 @@ class ModelController(Controller):
             self.p_ref[2], vz_ref, az_ref = self.plan.height_at(t)
         else:
             stepping, vz_ref, az_ref = t >= self.gait.start_time, 0.0, 0.0
+        if self.terrain is not None:
+            if self.plan is None:
+                self.p_ref[2] = self.z_ref
+            rate, accel = self._follow_ground(data)
+            vz_ref += rate
+            az_ref += accel
         # The footholds' speed feedback reads the trunk velocity averaged over about half a
         # cycle: within a stride it swings periodically, and its value at a given phase
         # would bias every foothold by k times that swing (a gain-dependent stance).
@@ -303,6 +367,7 @@ class ModelController(Controller):
             pos,
             vel,
             rot,
+            self.r_des,
             qvel[3:6],
             com,
             self.p_ref,
@@ -345,8 +410,11 @@ class ModelController(Controller):
             self.foot_radius,
             self.footholds,
         )
+        if self.terrain is not None:
+            self._on_ground(self.footholds, self.edge_side)
         np.subtract(self.footholds, self.p1, out=self.shift)
-        self.shift[:, 2] = 0.0
+        if self.terrain is None:
+            self.shift[:, 2] = 0.0
         kernels.torques(
             self.jac,
             qvel,
@@ -366,6 +434,68 @@ class ModelController(Controller):
             self.foot_ref,
         )
         return self.tau
+
+    # -- the terrain ----------------------------------------------------------------------
+
+    def _ground_targets(self, data: mujoco.MjData) -> tuple[float, float]:
+        """Level and pitch of the ground the legs must reach [m, rad].
+
+        Each leg's is the lowest of: where its foot last stood, the ground under its hip, and
+        (swinging) its foothold; the lower leg of each pair sets the pair's. So no leg is
+        stretched towards its singular straight pose: not the trailing leg still on the lower
+        stair, nor a leg reaching down a slope ahead; a leg on higher ground bends instead.
+        """
+        hips = data.qpos[0:3] + self.hips @ data.xmat[self.trunk].reshape(3, 3).T
+        reach = np.minimum(self.ground, self.terrain.height(hips[:, 0], hips[:, 1]))
+        held = self.footholds[:, 2] - self.foot_radius
+        reach = np.where(self.stance, reach, np.minimum(reach, held))
+        front, rear = reach[self._front].min(), reach[self._rear].min()
+        return 0.5 * float(front + rear), math.atan2(float(front - rear), self._span)
+
+    def _follow_ground(self, data: mujoco.MjData) -> tuple[float, float]:
+        """Move the height and pitch references with the ground.
+
+        Also turns the friction pyramids of the feet that touched down since the last tick
+        onto the ground normal under them.
+
+        Returns:
+          The height reference's rate [m/s] and acceleration [m/s^2].
+        """
+        np.copyto(self.ground, self.pf[:, 2] - self.foot_radius, where=self.stance)
+        level, pitch = self._ground_targets(data)
+        w, dt = 1.0 / GROUND_FILTER, self.dt
+        lv = self.level
+        lv[2] = w * w * (level - lv[0]) - 2.0 * w * lv[1]
+        lv[1] += dt * lv[2]
+        lv[0] += dt * lv[1]
+        tl = self.tilt
+        tl[1] += dt * (w * w * (pitch - tl[0]) - 2.0 * w * tl[1])
+        tl[0] += dt * tl[1]
+        self.p_ref[2] += lv[0]
+        self.pitch_des = tl[0]
+        self.r_des = _pitch_rotation(self.pitch_des)
+        landed = self.stance & ~self._was_stance
+        self._was_stance[:] = self.stance
+        if landed.any():
+            self.qp.set_normals(self._normals(data))
+        return float(lv[1]), float(lv[2])
+
+    def _normals(self, data: mujoco.MjData) -> np.ndarray:
+        """The ground normal under each foot, (4, 3)."""
+        feet = data.site_xpos[self.sites]
+        return np.array([self.terrain.normal(x, y) for x, y in feet[:, :2]])
+
+    def _on_ground(self, footholds: np.ndarray, side: np.ndarray) -> None:
+        """Put footholds (foot centres) on the ground under them, in place.
+
+        A foothold is first moved off a step's edge (``Terrain.safe_x``); the foot centre
+        then stands its radius off the ground along the normal.
+        """
+        footholds[:, 0] = self.terrain.safe_x(footholds[:, 0], self.foot_radius, side)
+        z = self.terrain.height(footholds[:, 0], footholds[:, 1])
+        for i in range(4):
+            n = self.terrain.normal(footholds[i, 0], footholds[i, 1])
+            footholds[i, 2] = z[i] + self.foot_radius / n[2]
 
     def _sway(self, rot: np.ndarray) -> None:
         """Trunk reference offset, velocity and acceleration of the body sway (world frame).
@@ -418,16 +548,28 @@ class ModelController(Controller):
             self.foot_radius,
             footholds,
         )
+        if self.terrain is not None:
+            self.edge_side[legs] = 0.0
+            self._on_ground(footholds, self.edge_side)
+            # The trunk as the plan expects it is pitched with the ground.
+            rz = rz @ self.r_des
         n = swing.FEEDFORWARD_SAMPLES
         u = np.linspace(0.0, 1.0, n + 1)
         times = u * self.flight
         # The trunk as the plan expects it: level, at its reference height, at the command.
         trunk = np.array([pos[0], pos[1], self.p_ref[2]]) + np.outer(times, v_cmd_w)
+        if self.terrain is not None:
+            trunk[:, 2] += times * v_cmd * math.tan(self.pitch_des)
         for i in legs:
             p1 = footholds[i].copy()
             p0 = self.pf[i].copy()
             self.p1[i] = p1
             apex = max(p0[2], p1[2]) + gait.step_height
+            if self.terrain is not None:
+                # Clear the highest ground along the step (a stair's edge).
+                line = p0[None, :2] + np.linspace(0, 1, PATH_SAMPLES)[:, None] * (p1 - p0)[:2]
+                top = float(self.terrain.height(line[:, 0], line[:, 1]).max())
+                apex = max(apex, top + self.foot_radius + gait.step_height)
             path, path_v = swing.swing_path(
                 p0[None], p1[None], np.array([apex]), self.flight, cfg.touchdown_speed, u
             )
