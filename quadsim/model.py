@@ -496,9 +496,16 @@ def compile_scene(
 def add_terrain(spec: mujoco.MjSpec, terrain: Terrain, params: RobotParams) -> None:
     """Add a terrain's geoms to a scene spec, in its material against the robot's."""
     material = terrain.spec.material or params.contact.ground_material
-    contact = _contact(
-        params.replace(contact=replace(params.contact, ground_material=material)), load_materials()
-    )
+    try:
+        contact = _contact(
+            params.replace(contact=replace(params.contact, ground_material=material)),
+            load_materials(),
+        )
+    except ConfigError as exc:
+        raise ConfigError(
+            f"terrain {terrain.spec.name!r}: material = {material!r} against the feet's "
+            f"{params.contact.body_material!r}: {exc}"
+        ) from None
     terrain.add_to(spec, contact.friction, contact.solref, contact.solimp)
 
 

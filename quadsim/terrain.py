@@ -28,6 +28,7 @@ import mujoco
 import numpy as np
 
 from quadsim.config import from_mapping, read_toml, spec
+from quadsim.contact import load_materials
 from quadsim.errors import ConfigError
 
 TERRAINS_DIR = Path(__file__).resolve().parent.parent / "terrains"
@@ -65,8 +66,8 @@ class TerrainSpec:
     """Height of one step [m]."""
     run: float = field(default=0.30, metadata=spec(0.05, 2.0))
     """Depth of one step [m]."""
-    landing: float = field(default=3.0, metadata=spec(0.0, 100.0))
-    """Flat top after the stairs [m]."""
+    landing: float = field(default=50.0, metadata=spec(0.0, 100.0))
+    """Flat top after the stairs [m]; beyond it the ground drops back to the floor."""
     amplitude: float = field(default=0.02, metadata=spec(0.0, 0.2))
     """Peak deviation of the height field from its mean [m]."""
     cell: float = field(default=0.05, metadata=spec(0.01, 1.0))
@@ -91,9 +92,15 @@ def load_terrain(path: str | Path) -> TerrainSpec:
             raise ConfigError(f"terrain {str(path)!r} not found; shipped terrains: {known}")
         path = candidate
     try:
-        return from_mapping(TerrainSpec, read_toml(path))
+        spec_ = from_mapping(TerrainSpec, read_toml(path))
+        if spec_.material:
+            try:
+                load_materials().material(spec_.material)
+            except ConfigError as exc:
+                raise ConfigError(f"material: {exc}") from None
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}") from None
+    return spec_
 
 
 class Terrain:
