@@ -166,8 +166,11 @@ class Terrain:
         """The height field as MuJoCo triangulates it (two triangles a cell)."""
         s, h = self.spec, self._field
         ny, nx = h.shape
-        u = np.nan_to_num((x - s.run_in) / s.cell, nan=-1.0)
-        v = np.nan_to_num((y + s.width / 2) / s.cell, nan=-1.0)
+        u = (x - s.run_in) / s.cell
+        v = (y + s.width / 2) / s.cell
+        # A diverged state's NaN must not become an index.
+        u = np.where(np.isfinite(u), u, -1.0)
+        v = np.where(np.isfinite(v), v, -1.0)
         inside = (u >= 0) & (u <= nx - 1) & (v >= 0) & (v <= ny - 1)
         u = np.clip(u, 0, nx - 1 - 1e-9)
         v = np.clip(v, 0, ny - 1 - 1e-9)
@@ -211,17 +214,28 @@ class Terrain:
             chosen = np.where(side == 0, nearest, side)
         return np.where(near, edge + chosen * margin, x)
 
-    def normal(self, x: float, y: float, d: float = 0.01) -> np.ndarray:
-        """Unit ground normal at (x, y) from the heights ``d`` either side, shape (3,).
+    def normals(self, x: np.ndarray, y: np.ndarray, d: float = 0.01) -> np.ndarray:
+        """Unit ground normals at points (x, y), from the heights ``d`` either side, (n, 3).
 
         Stairs are level everywhere a foot may stand (:meth:`safe_x`): their normal is +z.
         """
+        x = np.atleast_1d(np.asarray(x, dtype=float))
+        y = np.atleast_1d(np.asarray(y, dtype=float))
+        n = np.zeros((x.size, 3))
+        n[:, 2] = 1.0
         if self.spec.kind in ("flat", "stairs"):
-            return np.array([0.0, 0.0, 1.0])
-        gx = (self.height(x + d, y) - self.height(x - d, y)) / (2 * d)
-        gy = (self.height(x, y + d) - self.height(x, y - d)) / (2 * d)
-        n = np.array([-float(gx), -float(gy), 1.0])
-        return n / np.linalg.norm(n)
+            return n
+        # One height call for the four neighbours of every point.
+        h = self.height(
+            np.concatenate([x + d, x - d, x, x]), np.concatenate([y, y, y + d, y - d])
+        ).reshape(4, -1)
+        n[:, 0] = -(h[0] - h[1]) / (2 * d)
+        n[:, 1] = -(h[2] - h[3]) / (2 * d)
+        return n / np.linalg.norm(n, axis=1, keepdims=True)
+
+    def normal(self, x: float, y: float, d: float = 0.01) -> np.ndarray:
+        """Unit ground normal at (x, y), shape (3,) (see :meth:`normals`)."""
+        return self.normals(x, y, d)[0]
 
     def pitch(self, x: float, half_span: float) -> float:
         """The ground's slope angle along x over a span centred on x [rad] (up positive)."""

@@ -483,7 +483,7 @@ class ModelController(Controller):
     def _normals(self, data: mujoco.MjData) -> np.ndarray:
         """The ground normal under each foot, (4, 3)."""
         feet = data.site_xpos[self.sites]
-        return np.array([self.terrain.normal(x, y) for x, y in feet[:, :2]])
+        return self.terrain.normals(feet[:, 0], feet[:, 1])
 
     def _on_ground(self, footholds: np.ndarray, side: np.ndarray) -> None:
         """Put footholds (foot centres) on the ground under them, in place.
@@ -493,9 +493,8 @@ class ModelController(Controller):
         """
         footholds[:, 0] = self.terrain.safe_x(footholds[:, 0], self.foot_radius, side)
         z = self.terrain.height(footholds[:, 0], footholds[:, 1])
-        for i in range(4):
-            n = self.terrain.normal(footholds[i, 0], footholds[i, 1])
-            footholds[i, 2] = z[i] + self.foot_radius / n[2]
+        n = self.terrain.normals(footholds[:, 0], footholds[:, 1])
+        footholds[:, 2] = z + self.foot_radius / n[:, 2]
 
     def _sway(self, rot: np.ndarray) -> None:
         """Trunk reference offset, velocity and acceleration of the body sway (world frame).
