@@ -111,3 +111,127 @@ def robustness(duration: float = 10.0) -> tuple[list[dict], list[dict]]:
         mass=dataclasses.replace(p.mass, payload=p.mass.payload + 10.0, total=p.mass.total + 10.0)
     )
     return rows, [walking_row("+10 kg payload", _run(g, duration, heavy, "model"))]
+
+
+TERRAIN_RUNS = (("flat", 12.0), ("slope_up", 12.0), ("slope_down", 12.0), ("stairs", 15.0),
+                ("rough", 12.0))  # fmt: skip
+"""The terrains of docs/terrain.md and their durations [s] (issue #13's acceptance runs)."""
+
+
+def terrains(out_dir, speed: float = 0.3) -> tuple[list[dict], list[dict]]:
+    """The trot at ``speed`` over every shipped terrain, each run sized for its drives.
+
+    Each run is run_trot.py's (``<out_dir>/<terrain>/``, MCAP and summary.json) followed by
+    size_drives.py's whole-run sizing (default factors and catalogue).
+
+    Returns:
+      (envelope rows: speed, trunk rise, worst leg's peak, p95 and RMS of |tau| per role;
+      selection rows: the part number per role with its required peak and continuous torque,
+      and the mass of the twelve drives).
+    """
+    from pathlib import Path
+
+    from quadsim import drives, runner
+    from quadsim.terrain import Terrain, load_terrain
+
+    gait = gait_mod.load_gait("trot").with_overrides(speed=speed)
+    catalogue = drives.load_catalogue()
+    envelope, selection = [], []
+    for name, duration in TERRAIN_RUNS:
+        folder = Path(out_dir) / name
+        result = runner.run(
+            gait, duration, folder, overwrite=True, progress=False, write_rerun=False,
+            terrain=Terrain(load_terrain(name)),
+        )  # fmt: skip
+        s = result.summary
+        row = {
+            "terrain": name,
+            "speed_mps": s["mean_speed_mps"],
+            "trunk_rise_m": s["trunk_rise_m"],
+        }
+        for role in ("abduction", "hip", "knee"):
+            joints = [s["whole_run"][f"{leg}_{role}"] for leg in ("FL", "FR", "RL", "RR")]
+            for stat in ("peak", "p95", "rms"):
+                row[f"{role}_{stat}_Nm"] = max(j[f"{stat}_Nm"] for j in joints)
+        row["warnings"] = len(s["warnings"])
+        envelope.append(row)
+        sized = drives.size_drives(drives.load_requirements(folder), catalogue)
+        drives.write_outputs(sized, folder, catalogue)
+        out = {"terrain": name}
+        for role in drives.result_to_dict(sized, catalogue)["roles"]:
+            need = role["required"]
+            label = role["drive"]["label"] if role["drive"] else "none covers"
+            out[role["name"]] = (
+                f"{label} ({need['peak_torque_nm']:.1f} / {need['continuous_torque_nm']:.1f} N m)"
+            )
+        out["drives_kg"] = drives.total_mass(sized)
+        selection.append(out)
+    return envelope, selection
+
+
+TERRAIN_VARIANTS = (
+    ("stairs", 0.2, {}),
+    ("stairs", 0.4, {}),
+    ("stairs", 0.3, {"rise": 0.08}),
+    ("stairs", 0.3, {"run": 0.25}),
+    ("rough", 0.3, {"seed": 1}),
+    ("rough", 0.3, {"seed": 2}),
+    ("rough", 0.4, {"amplitude": 0.03}),
+    ("slope_up", 0.4, {}),
+    ("slope_down", 0.4, {}),
+)
+"""Terrains and speeds beyond the acceptance runs: (terrain, speed [m/s], changed fields)."""
+
+
+def terrain_variants(duration: float = 15.0) -> list[dict]:
+    """The trot over the :data:`TERRAIN_VARIANTS` (model control, no logs), one row each."""
+    from quadsim.terrain import Terrain, load_terrain
+
+    p = load_params()
+    rows = []
+    for name, speed, changes in TERRAIN_VARIANTS:
+        t = Terrain(dataclasses.replace(load_terrain(name), **changes))
+        scene = locomotion.scene(None, "model", committed=True, terrain=t)
+        g = gait_mod.load_gait("trot").with_overrides(speed=speed)
+        rec = locomotion.run_gait(scene, g, duration, p, mode="model", terrain=t)
+        s = analysis.summary(rec, p.mass.total, t)
+        rows.append(
+            {
+                "terrain": name + "".join(f" {k}={v:g}" for k, v in changes.items()),
+                "commanded_mps": speed,
+                "speed_mps": s["mean_speed_mps"],
+                "trunk_rise_m": s["trunk_rise_m"],
+                "hip_peak_Nm": max(s["whole_run"][j]["peak_Nm"] for j in JOINTS if "hip" in j),
+                "knee_peak_Nm": max(s["whole_run"][j]["peak_Nm"] for j in JOINTS if "knee" in j),
+                "pitch_from_ground_deg": s["max_abs_pitch_from_ground_deg"],
+                "warnings": len(s["warnings"]),
+            }
+        )
+    return rows
+
+
+def terrain_cost(duration: float = 6.0, repeats: int = 3) -> list[dict]:
+    """Wall time per simulated second of the trot (0.3 m/s, no logs) on each terrain.
+
+    The terrains are interleaved and each is timed ``repeats`` times in this process; the row
+    gives the least and every time [ms per simulated s] (the machine is noisy).
+    """
+    import time
+
+    from quadsim.terrain import Terrain, load_terrain
+
+    p = load_params()
+    g = gait_mod.load_gait("trot").with_overrides(speed=0.3)
+    names = ("flat", "slope_up", "stairs", "rough")
+    times: dict[str, list[float]] = {n: [] for n in names}
+    for _ in range(repeats):
+        for name in names:
+            t = Terrain(load_terrain(name))
+            scene = locomotion.scene(None, "model", committed=True, terrain=t)
+            start = time.perf_counter()
+            locomotion.run_gait(scene, g, duration, p, mode="model", terrain=t)
+            times[name].append((time.perf_counter() - start) / duration * 1000)
+    return [
+        {"terrain": n, "min_ms_per_s": min(v), "all_ms_per_s": " ".join(f"{x:.0f}" for x in v)}
+        for n, v in times.items()
+    ]
