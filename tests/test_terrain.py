@@ -245,3 +245,16 @@ def test_the_logs_carry_the_terrain(crossings):
         (record,) = [m for m in make_reader(f).iter_metadata() if m.name == "quadsim"]
     meta = record.metadata
     assert meta["terrain"] == "stairs" and meta["terrain.rise"] == "0.06"
+
+
+def test_cli_rejects_a_bad_terrain_before_running(load_script, tmp_path, capsys):
+    run_trot = load_script("run_trot")
+    out = tmp_path / "run"
+    assert run_trot.main(["--terrain", "moon", "--out", str(out), "--quiet"]) == 2
+    assert "shipped terrains: flat, rough, slope_down, slope_up, stairs" in capsys.readouterr().err
+    argv = ["--terrain", "stairs", "--control", "servo", "--out", str(out), "--quiet"]
+    assert run_trot.main(argv) == 2
+    assert not out.exists()
+    study = load_script("terrain_study")
+    assert study.main(["--speed", "2", "--out", str(tmp_path / "s")]) == 2
+    assert "--speed 2: valid range [0.1, 0.6] m/s" in capsys.readouterr().err
