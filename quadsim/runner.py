@@ -12,7 +12,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -27,6 +26,7 @@ from quadsim import gait as gait_mod
 from quadsim import urdf as urdf_mod
 from quadsim.errors import ConfigError, ReachError
 from quadsim.params import DEFAULT_PARAMS_PATH, RobotParams, load_params
+from quadsim.progress import Progress
 
 if TYPE_CHECKING:
     from quadsim import rerun_log
@@ -105,37 +105,6 @@ def prepare_output(out_dir: Path, name: str, overwrite: bool, reusable: bool) ->
         raise ConfigError(f"--out {out_dir}: cannot create the folder ({exc.strerror})") from None
     for p in old:  # never leave an older run's file beside a new one
         p.unlink()
-
-
-class _Progress:
-    """A one-line progress bar on stderr, shown once a run is seen to take > 2 s."""
-
-    def __init__(self, total: float, enabled: bool) -> None:
-        self.total, self.enabled = total, enabled
-        self.start = time.perf_counter()
-        self.shown = False
-
-    def __call__(self, done: float) -> None:
-        if not self.enabled:
-            return
-        elapsed = time.perf_counter() - self.start
-        eta = elapsed / max(done, 1e-9) * (self.total - done)
-        if not self.shown and elapsed + eta < 2.0:
-            return
-        self.shown = True
-        frac = min(1.0, done / self.total)
-        bar = "#" * int(30 * frac)
-        print(
-            f"\r[{bar:<30}] {100 * frac:5.1f}%  t = {done:6.2f}/{self.total:.2f} s  "
-            f"ETA {eta:5.1f} s",
-            end="",
-            file=sys.stderr,
-            flush=True,
-        )
-
-    def close(self) -> None:
-        if self.shown:
-            print(file=sys.stderr)
 
 
 def load_model(
@@ -422,7 +391,7 @@ def run(
         urdf=urdf_mod.urdf_text(model, params) if write_mcap else "",
     )
     wall["setup"] += time.perf_counter() - t
-    bar = _Progress(duration, progress)
+    bar = Progress(duration, unit="s", desc=f"simulating {name}", enabled=progress)
 
     def chunk_done(chunk: sim.Record) -> None:
         if len(chunk) == 0:  # record_every longer than a chunk: nothing kept from this one
@@ -430,7 +399,7 @@ def run(
         logs.write(chunk)
         if on_chunk is not None:
             on_chunk(chunk)
-        bar(float(chunk.time[-1] + chunk.timestep))
+        bar.update(float(chunk.time[-1] + chunk.timestep))
 
     t_sim = time.perf_counter()
     try:

@@ -14,8 +14,6 @@ import io
 import itertools
 import json
 import os
-import sys
-import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,6 +24,7 @@ import numpy as np
 from quadsim.config import from_mapping, read_toml, spec
 from quadsim.errors import ConfigError, QuadsimError
 from quadsim.params import JOINTS
+from quadsim.progress import Progress
 
 GAIT_AXES = ("speed", "period", "step_height", "stance_height", "step_length", "duty_factor")
 MODEL_AXES = ("payload_mass", "friction")
@@ -235,20 +234,10 @@ def run_sweep(
     if workers < 1:
         raise ConfigError(f"workers = {workers}; valid: integer >= 1")
     rows: list[dict[str, Any] | None] = [None] * len(todo)
-    start = time.perf_counter()
+    bar = Progress(len(todo), unit="variants", desc="sweep", enabled=progress)
 
     def report(done: int) -> None:
-        if not progress:
-            return
-        el = time.perf_counter() - start
-        eta = el / done * (len(todo) - done)
-        bar = "#" * int(30 * done / len(todo))
-        print(
-            f"\r[{bar:<30}] {done}/{len(todo)} variants  {el:6.1f} s  ETA {eta:6.1f} s",
-            end="",
-            file=sys.stderr,
-            flush=True,
-        )
+        bar.update(done)
 
     if workers == 1:
         for i, values in enumerate(todo):
@@ -260,8 +249,7 @@ def run_sweep(
             for done, f in enumerate(as_completed(futures), 1):
                 rows[futures[f]] = f.result()
                 report(done)
-    if progress:
-        print(file=sys.stderr)
+    bar.close()
     return [r for r in rows if r is not None]
 
 

@@ -194,3 +194,23 @@ def test_a_writer_that_cannot_start_leaves_no_file(tmp_path, monkeypatch):
     with pytest.raises(RuntimeError, match="viewer"):
         runner.run(G.load_gait("trot"), 1.5, out, progress=False)
     assert list(out.iterdir()) == []
+
+
+def test_ctrl_c_exits_130_and_keeps_the_logs_as_incomplete(tmp_path, capsys):
+    from quadsim.cli import run_cli
+
+    gait = G.load_gait("trot")
+    out = tmp_path / "run"
+
+    def interrupt(chunk):
+        if chunk.time[-1] > 1.5:
+            raise KeyboardInterrupt
+
+    def job():
+        runner.run(gait, 4.0, out, progress=False, on_chunk=interrupt)
+        return 0
+
+    assert run_cli(job) == 130
+    assert "interrupted" in capsys.readouterr().err
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["trot.INCOMPLETE.mcap", "trot.INCOMPLETE.rrd"]
