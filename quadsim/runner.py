@@ -44,6 +44,11 @@ OUR_FILES = (
     "summary.json.partial",
     "drives.json",  # written by size_drives.py from this run: stale once the run is replaced
     "drives.csv",
+    # plot_results.py's figures of this run
+    "fig6_fr_hip.png",
+    "fig7_fr_knee.png",
+    "fig8_rl_hip.png",
+    "fig9_rl_knee.png",
 )
 
 

@@ -1,94 +1,88 @@
 """Reproduce the paper's Figs. 6-9 (torque and angle of hip and knee, FR and RL) as PNG files.
 
-Needs the optional plot extra: pip install -e ".[plot]"
-    python scripts/plot_results.py            # writes docs/figures/*.png
+From a run folder (its MCAP; the last 2 s of its steady window, or of the run), into that
+folder; with --docs, simulate the default trot and trot_paper afresh and rewrite the committed
+docs/figures/*.png. Needs the optional plot extra: pip install -e ".[plot]"
+    python scripts/plot_results.py runs/trot     # writes runs/trot/fig6_fr_hip.png, ...
+    python scripts/plot_results.py --docs        # rewrites docs/figures/*.png
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
 from quadsim.cli import ArgumentParser, run_main
-from quadsim.params import JOINTS, REPO_ROOT
+from quadsim.errors import ConfigError
+from quadsim.params import REPO_ROOT
 
-FIGURES = (
-    ("fig6_fr_hip.png", "FR_hip", "Fig. 6: torque and angle of hip, right front leg"),
-    ("fig7_fr_knee.png", "FR_knee", "Fig. 7: torque and angle of knee, right front leg"),
-    ("fig8_rl_hip.png", "RL_hip", "Fig. 8: torque and angle of hip, left back leg"),
-    ("fig9_rl_knee.png", "RL_knee", "Fig. 9: torque and angle of knee, left back leg"),
-)
+DOCS_FIGURES = REPO_ROOT / "docs" / "figures"
 
 
-def plot(
-    rec,
-    out_dir: Path,
-    prefix: str = "",
-    t_span: tuple[float, float] | None = None,
-    title_note: str = "",
-) -> list[Path]:
-    """One PNG per paper figure from a record; returns the paths."""
-    import matplotlib
+def _from_run(run_dir: Path) -> list[Path]:
+    from quadsim import mcap_log, plots
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
+    if not run_dir.is_dir():
+        raise ConfigError(f"run folder {run_dir} does not exist (give a run_trot.py --out folder)")
+    found = sorted(p for p in run_dir.glob("*.mcap") if ".INCOMPLETE" not in p.name)
+    if len(found) != 1:
+        names = ", ".join(p.name for p in found) or "none"
+        raise ConfigError(f"{run_dir}: expected one finished run's .mcap, found {names}")
+    log = mcap_log.read_mcap(found[0])
+    t = log["time"]
+    summary = run_dir / "summary.json"
+    window = json.loads(summary.read_text()).get("steady_window_s") if summary.exists() else None
+    end = window[1] if window else float(t[-1])
+    start = max(window[0] if window else float(t[0]), end - 2.0)
+    note = f" ({found[0].stem}, {start:.1f}-{end:.1f} s)"
+    return plots.plot(
+        t, log["effort"], log["position"], log["stance"], run_dir, "", (start, end), note
+    )
 
-    t = rec.time
-    sel = slice(None) if t_span is None else (t >= t_span[0]) & (t <= t_span[1])
-    paths = []
-    for name, joint, title in FIGURES:
-        j = JOINTS.index(joint)
-        leg = j // 3
-        fig, ax = plt.subplots(figsize=(7, 3.2), dpi=120)
-        ax.plot(t[sel], rec.torque[sel, j], color="tab:red", lw=0.9, label="torque")
-        ax.set_xlabel("time [s]")
-        ax.set_ylabel("torque [N m]", color="tab:red")
-        stance = rec.stance[sel, leg]
-        ymin, ymax = ax.get_ylim()
-        ax.fill_between(
-            t[sel], ymin, ymax, where=stance, color="0.9", step="mid", label="support phase"
-        )
-        ax.set_ylim(ymin, ymax)
-        ax2 = ax.twinx()
-        ax2.plot(t[sel], np.degrees(rec.q[sel, j]), color="tab:blue", lw=0.9)
-        ax2.set_ylabel("angle [deg]", color="tab:blue")
-        ax.set_title(title + title_note, fontsize=9)
-        fig.tight_layout()
-        path = out_dir / f"{prefix}{name}"
-        fig.savefig(path)
-        plt.close(fig)
-        paths.append(path)
-    return paths
+
+def _docs() -> list[Path]:
+    from quadsim import gait, locomotion, model, plots, sim
+    from quadsim.params import load_params
+
+    g = gait.load_gait("trot")
+    torque_scene = model.load_scene(actuation=locomotion.ACTUATION[g.control.mode])
+    rec = locomotion.run_gait(torque_scene, g, 6.0, load_params())
+    t0 = g.start_time + (g.ramp_cycles + 1) * g.period
+    note = f" (default trot, {g.control.mode} control)"
+    written = plots.plot(
+        rec.time, rec.torque, rec.q, rec.stance, DOCS_FIGURES, "", (t0, t0 + 2.0), note
+    )
+    gp = gait.load_gait("trot_paper")
+    rec_p = sim.run(model.load_scene(), gp, 3.0)
+    t1 = gp.start_time + gp.ramp_cycles * gp.period
+    note = " (paper's singular touchdown)"
+    written += plots.plot(
+        rec_p.time, rec_p.torque, rec_p.q, rec_p.stance, DOCS_FIGURES, "paper_",
+        (t1 - 1.0, t1 + 0.7), note,
+    )  # fmt: skip
+    return written
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Plot a run's figures into its folder, or (``--docs``) regenerate docs/figures."""
     parser = ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--out", type=Path, default=REPO_ROOT / "docs" / "figures")
+    parser.add_argument("run", nargs="?", type=Path, help="a run folder (run_trot.py --out)")
+    parser.add_argument(
+        "--docs", action="store_true", help="simulate afresh and rewrite docs/figures/*.png"
+    )
 
     def job(args: argparse.Namespace) -> int:
-        from quadsim import gait, locomotion, model, sim
-        from quadsim.params import load_params
-
-        args.out.mkdir(parents=True, exist_ok=True)
-        scene = model.load_scene()
-        g = gait.load_gait("trot")
-        torque_scene = model.load_scene(actuation=locomotion.ACTUATION[g.control.mode])
-        rec = locomotion.run_gait(torque_scene, g, 6.0, load_params())
-        t0 = g.start_time + (g.ramp_cycles + 1) * g.period
-        written = plot(
-            rec, args.out, "", (t0, t0 + 2.0), f" (default trot, {g.control.mode} control)"
-        )
-        gp = gait.load_gait("trot_paper")
-        rec_p = sim.run(scene, gp, 3.0)
-        t1 = gp.start_time + gp.ramp_cycles * gp.period
-        written += plot(
-            rec_p, args.out, "paper_", (t1 - 1.0, t1 + 0.7), " (paper's singular touchdown)"
-        )
-        for p in written:
+        if args.docs == (args.run is not None):
+            raise ConfigError("give a run folder, or --docs (not both)")
+        try:
+            import matplotlib  # noqa: F401
+        except ImportError:
+            raise ConfigError('plotting needs matplotlib: pip install -e ".[plot]"') from None
+        for p in _docs() if args.docs else _from_run(args.run):
             print(f"wrote {p}")
         return 0
 
