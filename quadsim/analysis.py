@@ -386,12 +386,6 @@ def cycle_peak_rows(rec: Record, joint: str, window: slice | None = None) -> np.
     return np.array(rows, dtype=int)
 
 
-def cycle_peaks(rec: Record, joint: str, window: slice | None = None) -> np.ndarray:
-    """Gait phase at which |tau| of ``joint`` peaks in each complete cycle of its leg [-]."""
-    w = gait_window(rec) if window is None else window
-    return rec.phase[w][cycle_peak_rows(rec, joint, w), JOINTS.index(joint) // 3]
-
-
 def diagonal_asymmetry(rec: Record, window: slice | None = None) -> dict[str, float]:
     """RMS joint-angle difference between the legs of each diagonal pair [rad]."""
     w = gait_window(rec) if window is None else window

@@ -23,7 +23,7 @@ import mujoco
 import numpy as np
 
 from quadsim.errors import ReachError
-from quadsim.params import RobotParams, leg_sign
+from quadsim.params import leg_sign
 
 PAPER_TOUCHDOWN = np.array([0.0, -np.deg2rad(12.32), 0.0])
 """The paper's end-of-swing configuration: theta1 = 0, theta2 = 12.32 deg forward (negative in
@@ -49,19 +49,6 @@ class LegGeometry:
     def reach(self) -> float:
         """Largest hip-to-foot distance in the leg plane, knee straight [m]."""
         return self.thigh + self.calf
-
-    @classmethod
-    def from_params(cls, params: RobotParams, leg: str) -> LegGeometry:
-        """Geometry of ``leg`` from robot parameters."""
-        sx, sy = leg_sign(leg)
-        lp = params.leg
-        return cls(
-            name=leg,
-            hip=np.array([sx * lp.hip_x, sy * lp.hip_y, params.hip_z]),
-            offset=sy * lp.abduction_offset,
-            thigh=lp.thigh_length,
-            calf=lp.calf_length,
-        )
 
     @classmethod
     def from_model(cls, model: mujoco.MjModel, leg: str) -> LegGeometry:

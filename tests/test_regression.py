@@ -11,13 +11,14 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from quadsim import analysis, sim
 from quadsim import gait as G
 from quadsim import model as qmodel
 from quadsim.dynamics import fixed_trunk_model
-from quadsim.params import JOINTS, REPO_ROOT
+from quadsim.params import JOINTS, LEGS, REPO_ROOT
 
 GOLDEN = REPO_ROOT / "tests" / "data" / "trot_envelope.json"
 PAPER_LEGS = ("FR", "RL")
@@ -105,11 +106,23 @@ def test_paper_gait_has_singular_windows(scene, geoms):
     g = G.load_gait("trot_paper")
     rec = sim.run(scene, g, 2.5)
     events, mask = analysis.singular_events(rec, geoms)
-    touchdowns = [e for e in events if e.t_start > g.start_time]
-    assert len(touchdowns) >= 4
-    for e in touchdowns:
-        assert e.min_det < analysis.SINGULAR_THRESHOLD
-        assert e.t_end - e.t_start >= 2 * analysis.SINGULAR_MARGIN
+    after = [e for e in events if e.t_start > g.start_time]
+    assert len(after) >= 4
+    for i, leg in enumerate(LEGS):
+        st = rec.stance[:, i]
+        landed = rec.time[1:][~st[:-1] & st[1:]]
+        landed = landed[landed > g.start_time]
+        mine = [e for e in after if e.leg == leg]
+        # Every touchdown of the paper's gait is singular, and every window is a touchdown.
+        assert len(landed) >= 2
+        for td in landed:
+            assert any(e.t_start <= td <= e.t_end for e in mine), (leg, td)
+        for e in mine:
+            assert any(e.t_start <= td <= e.t_end for td in landed), (leg, e)
+            # Independently of |J|: the knee is within 3 deg of straight inside the window.
+            w = (rec.time >= e.t_start) & (rec.time <= e.t_end)
+            knee = np.abs(rec.q[w, JOINTS.index(f"{leg}_knee")]).min()
+            assert np.degrees(knee) < 3.0, (leg, e)
 
 
 def _fails(rec, params, geoms):
@@ -135,7 +148,10 @@ def test_checks_fail_for_a_robot_lying_on_the_ground(scene, params, geoms):
     assert "feet carry the weight within 2%" in failed
 
 
-@pytest.mark.xfail(strict=True, reason=KNOWN + " (trot_paper: windows cover 25% of a 5 s run)")
+@pytest.mark.xfail(
+    strict=True,
+    reason=KNOWN + " (trot_paper: windows cover 25.2% of the gait after its start, 5 s run)",
+)
 def test_paper_gait_singular_windows_cover_at_most_5_percent(scene, geoms):
     # The default trot has no singular window at all, so the coverage check only bites here.
     g = G.load_gait("trot_paper")
