@@ -414,6 +414,120 @@ class _Stepper:
         self._set = None
 
 
+def check_run_args(duration: float, record_every: int, chunk_seconds: float) -> None:
+    """Raise ConfigError naming a bad argument of a simulation run, before anything runs."""
+    if not (isinstance(duration, int | float) and np.isfinite(duration) and duration > 0):
+        raise ConfigError(f"duration = {duration!r}; valid range (0, inf) s")
+    if not (isinstance(record_every, int) and record_every >= 1):
+        raise ConfigError(f"record_every = {record_every!r}; valid: an integer >= 1")
+    if not chunk_seconds > 0:
+        raise ConfigError(f"chunk_seconds = {chunk_seconds!r}; valid range (0, inf) s")
+
+
+@dataclass(frozen=True)
+class _ServoTorque:
+    """How the torque a servo applied is read from its actuator-force sensor.
+
+    With implicit servo damping it acts at the end-of-step velocity: the torque that moved the
+    joint during step k is the sensor's minus kv * (v[k+1] - v[k]) (MuJoCo docs, "Numerical
+    integration"; docs/dynamics.md). In the consistent scheme that share is the armature's
+    reaction dt kv qacc. With implicitfast a force-clamped actuator has no velocity
+    derivative, so MuJoCo integrates it explicitly and its sensor reading is already the
+    applied torque. A drive at its limit delivers the limit: the consistent scheme's armature
+    acts on regardless (a numerical term, not the servo's), so the log takes the sensor's
+    clamped actuator force there; it never exceeds the drive's limit.
+    """
+
+    implicit_kv: np.ndarray
+    """Damping integrated implicitly per joint (0 if explicit) [N m s/rad]."""
+    force_limit: np.ndarray
+    """Sensor level beyond which the damping share is not subtracted [N m]."""
+    drive_limit: np.ndarray
+    """The drives' torque limits (inf if unlimited) [N m]."""
+
+    @classmethod
+    def of(cls, model: mujoco.MjModel, layout: SensorLayout) -> _ServoTorque:
+        """Read the servos' damping and limits from a scene."""
+        act = layout.actuator
+        kv = -model.actuator_biasprm[act, 2]
+        consistent = damping_scheme(model) == "consistent"
+        implicit = consistent or model.opt.integrator in (
+            mujoco.mjtIntegrator.mjINT_IMPLICIT,
+            mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+        )
+        limited = model.actuator_forcelimited[act].astype(bool)
+        # The armature of the consistent scheme acts whether or not the servo force is
+        # clamped; implicitfast drops the damping derivative of a clamped actuator.
+        force_limit = np.where(
+            limited & (not consistent), model.actuator_forcerange[act, 1], np.inf
+        )
+        drive_limit = np.where(limited, model.actuator_forcerange[act, 1], np.inf)
+        return cls(kv if implicit else np.zeros(12), force_limit, drive_limit)
+
+    def applied(self, raw: np.ndarray, dv: np.ndarray) -> np.ndarray:
+        """Applied torque from the sensor's ``raw`` force and the step's velocity change."""
+        free = np.abs(raw) < self.force_limit[None, :] * (1 - 1e-12)
+        torque = raw - np.where(free, self.implicit_kv[None, :] * dv, 0.0)
+        at_limit = np.abs(raw) >= self.drive_limit[None, :] * (1 - 1e-12)
+        return np.where(at_limit, raw, torque)
+
+
+def emit_chunk(
+    on_chunk: Callable[[Record], None] | None,
+    out: dict[str, np.ndarray],
+    rows: slice,
+    timestep: float,
+    gait: Gait,
+    failure: SimulationError | None,
+) -> None:
+    """Hand the chunk ``out[rows]`` to ``on_chunk``, then raise the run's ``failure`` if any.
+
+    A failed chunk with no sample is not handed over; if ``on_chunk`` itself fails after the
+    run failed, the run's failure is the error reported.
+    """
+    if on_chunk is not None and (failure is None or rows.stop > rows.start):
+        chunk = Record(**{k: v[rows] for k, v in out.items()}, timestep=timestep, gait=gait)
+        try:
+            on_chunk(chunk)
+        except Exception as exc:
+            if failure is not None:
+                raise failure from exc
+            raise
+    if failure is not None:
+        raise failure
+
+
+def run_meta(model: mujoco.MjModel, gait: Gait, nstep: int, record_every: int) -> dict:
+    """The facts every record's ``meta`` holds about its run."""
+    act = SensorLayout.of(model).actuator
+    limited = model.actuator_forcelimited[act].astype(bool)
+    return {
+        "duration_s": nstep * float(model.opt.timestep),
+        "commanded_speed_mps": gait.speed,
+        "gait_start_s": gait.start_time,
+        "model": model.names[: model.names.index(b"\0")].decode() if model.names else "",
+        "record_every": record_every,
+        "rotor_inertia_kgm2": dict(zip(JOINTS, rotor_inertia(model).tolist(), strict=True)),
+        "torque_limit_Nm": np.where(limited, model.actuator_forcerange[act, 1], np.inf).tolist(),
+    }
+
+
+def _rows_before(
+    failure: SimulationError, rows: np.ndarray, start: int, time: np.ndarray, dt: float,
+    sensor: np.ndarray, vel_next: np.ndarray,
+) -> np.ndarray:  # fmt: skip
+    """The rows of a failed chunk whose state precedes the first bad one.
+
+    So the INCOMPLETE logs run up to the failure instead of the last whole second. A sample
+    whose next state is already bad has no torque (it needs v[k+1]): it would be refused by
+    the logs and hide the divergence error.
+    """
+    limit = failure.time_s if failure.time_s is not None else time[start]
+    rows = rows[time[start + rows] < limit - 0.5 * dt]
+    good = np.isfinite(sensor[rows]).all(axis=1) & np.isfinite(vel_next[rows]).all(axis=1)
+    return rows[: int(np.argmin(good)) if not good.all() else rows.size]
+
+
 def run(
     model: mujoco.MjModel,
     gait: Gait,
@@ -446,12 +560,7 @@ def run(
       ReachError: The gait leaves a leg's workspace (before anything runs).
       SimulationError: The run diverged or fell; names the simulated time.
     """
-    if not (isinstance(duration, int | float) and np.isfinite(duration) and duration > 0):
-        raise ConfigError(f"duration = {duration!r}; valid range (0, inf) s")
-    if not (isinstance(record_every, int) and record_every >= 1):
-        raise ConfigError(f"record_every = {record_every!r}; valid: an integer >= 1")
-    if not chunk_seconds > 0:
-        raise ConfigError(f"chunk_seconds = {chunk_seconds!r}; valid range (0, inf) s")
+    check_run_args(duration, record_every, chunk_seconds)
     model = copy.copy(model)
     # A reset would hide a divergence behind a fresh start; let it surface as NaN instead.
     model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
@@ -461,22 +570,8 @@ def run(
     check_reach(gait, geoms)
     nstep = int(round(duration / dt))
     time = np.arange(nstep) * dt
-    kv = -model.actuator_biasprm[layout.actuator, 2]
-    consistent = damping_scheme(model) == "consistent"
-    implicit = consistent or model.opt.integrator in (
-        mujoco.mjtIntegrator.mjINT_IMPLICIT,
-        mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
-    )
-    implicit_kv = kv if implicit else np.zeros(12)
-    limited = model.actuator_forcelimited[layout.actuator].astype(bool)
-    # The armature of the consistent scheme acts whether or not the servo force is clamped;
-    # implicitfast drops the damping derivative of a clamped actuator.
-    force_limit = np.where(
-        limited & (not consistent), model.actuator_forcerange[layout.actuator, 1], np.inf
-    )
-    drive_limit = np.where(limited, model.actuator_forcerange[layout.actuator, 1], np.inf)
-    trunk_half = float(model.geom("trunk_collision").size[2])
-    min_height = trunk_half + 0.01
+    servo = _ServoTorque.of(model, layout)
+    min_height = float(model.geom("trunk_collision").size[2]) + 0.01 if check_fall else -np.inf
 
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
@@ -486,8 +581,7 @@ def run(
     mujoco.mj_getState(model, data, state0, spec_full)
     nq, nv = model.nq, model.nv
     per_chunk = max(1, int(round(chunk_seconds / dt)))
-    keep_all = np.arange(0, nstep, record_every)
-    out = record_buffers(time[keep_all])
+    out = record_buffers(time[np.arange(0, nstep, record_every)])
     filled = 0
     bounds = [(k, min(nstep, k + per_chunk)) for k in range(0, nstep, per_chunk)]
 
@@ -519,75 +613,29 @@ def run(
             _, q_ref, qd_ff, stance, phase = prepared.pop(i)
             failure: SimulationError | None = None
             try:
-                check_chunk(
-                    warned,
-                    state[:, 1 : 1 + nq],
-                    state[:, 1 + nq : 1 + nq + nv],
-                    time[start:stop] + dt,
-                    layout,
-                    min_height if check_fall else -np.inf,
-                )
+                qpos, qvel = state[:, 1 : 1 + nq], state[:, 1 + nq : 1 + nq + nv]
+                check_chunk(warned, qpos, qvel, time[start:stop] + dt, layout, min_height)
             except SimulationError as exc:
                 failure = exc
             keep = np.arange(start, stop)
             rows = keep[keep % record_every == 0] - start
-            if failure is not None:
-                # Keep the samples whose state precedes the first bad one, so the INCOMPLETE
-                # logs run up to the failure instead of the last whole second.
-                limit = failure.time_s if failure.time_s is not None else time[start]
-                rows = rows[time[start + rows] < limit - 0.5 * dt]
             vel = sensor[:, layout.vel]
             vel_next = np.vstack([vel[1:], state[-1:, 1 + nq + layout.joint_dof]])
             if failure is not None:
-                # A sample whose next state is already bad has no torque (it needs v[k+1]):
-                # it would be refused by the logs and hide the divergence error.
-                good = np.isfinite(sensor[rows]).all(axis=1) & np.isfinite(vel_next[rows]).all(1)
-                rows = rows[: int(np.argmin(good)) if not good.all() else rows.size]
+                rows = _rows_before(failure, rows, start, time, dt, sensor, vel_next)
             k0, k1 = filled, filled + rows.size
             s = sensor[rows]
-            # With implicit servo damping it acts at the end-of-step velocity: the torque that
-            # moved the joint during step k is the sensor's minus kv * (v[k+1] - v[k])
-            # (MuJoCo docs, "Numerical integration"; docs/dynamics.md). In the consistent
-            # scheme that share is the armature's reaction dt kv qacc. With implicitfast a
-            # force-clamped actuator has no velocity derivative, so MuJoCo integrates it
-            # explicitly and its sensor reading is already the applied torque.
-            raw = s[:, layout.torque]
-            free = np.abs(raw) < force_limit[None, :] * (1 - 1e-12)
-            dv = (vel_next - vel)[rows]
-            torque = raw - np.where(free, implicit_kv[None, :] * dv, 0.0)
-            # A drive at its limit delivers the limit: the consistent scheme's armature acts on
-            # regardless (a numerical term, not the servo's), so the log takes the sensor's
-            # clamped actuator force there; it never exceeds the drive's limit.
-            at_limit = np.abs(raw) >= drive_limit[None, :] * (1 - 1e-12)
-            out["torque"][k0:k1] = np.where(at_limit, raw, torque)
+            out["torque"][k0:k1] = servo.applied(s[:, layout.torque], (vel_next - vel)[rows])
             store_sensors(out, k0, s, layout)
             out["q_ref"][k0:k1] = q_ref[rows]
             out["qd_ref"][k0:k1] = qd_ff[rows]
             out["stance"][k0:k1] = stance[rows]
             out["phase"][k0:k1] = phase[rows]
             filled = k1
-            if on_chunk is not None and (failure is None or k1 > k0):
-                chunk = Record(**{k: v[k0:k1] for k, v in out.items()}, timestep=dt, gait=gait)
-                try:
-                    on_chunk(chunk)
-                except Exception as exc:
-                    if failure is not None:  # the run's own failure is the error to report
-                        raise failure from exc
-                    raise
-            if failure is not None:
-                raise failure
+            emit_chunk(on_chunk, out, slice(k0, k1), dt, gait, failure)
     finally:
         stepper.stop()
-    meta = {
-        "duration_s": nstep * dt,
-        "commanded_speed_mps": gait.speed,
-        "gait_start_s": gait.start_time,
-        "model": model.names[: model.names.index(b"\0")].decode() if model.names else "",
-        "record_every": record_every,
-        "max_speed_radps": max_speed,
-        "rotor_inertia_kgm2": dict(zip(JOINTS, rotor_inertia(model).tolist(), strict=True)),
-        "torque_limit_Nm": drive_limit.tolist(),
-    }
+    meta = run_meta(model, gait, nstep, record_every) | {"max_speed_radps": max_speed}
     return Record(**out, timestep=dt, gait=gait, meta=meta)
 
 

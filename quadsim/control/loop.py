@@ -26,9 +26,17 @@ from quadsim.control.swing import reachable
 from quadsim.errors import ConfigError, SimulationError
 from quadsim.gait import Gait
 from quadsim.kinematics import LegGeometry, inverse_kinematics
-from quadsim.model import rotor_inertia
-from quadsim.params import JOINTS, LEGS
-from quadsim.sim import Record, SensorLayout, check_chunk, record_buffers, store_sensors
+from quadsim.params import LEGS
+from quadsim.sim import (
+    Record,
+    SensorLayout,
+    check_chunk,
+    check_run_args,
+    emit_chunk,
+    record_buffers,
+    run_meta,
+    store_sensors,
+)
 from quadsim.terrain import Terrain
 
 
@@ -108,12 +116,7 @@ def run(
       ConfigError: Bad arguments (before anything runs).
       SimulationError: The run diverged or fell; names the simulated time.
     """
-    if not (isinstance(duration, int | float) and np.isfinite(duration) and duration > 0):
-        raise ConfigError(f"duration = {duration!r}; valid range (0, inf) s")
-    if not (isinstance(record_every, int) and record_every >= 1):
-        raise ConfigError(f"record_every = {record_every!r}; valid: an integer >= 1")
-    if not chunk_seconds > 0:
-        raise ConfigError(f"chunk_seconds = {chunk_seconds!r}; valid range (0, inf) s")
+    check_run_args(duration, record_every, chunk_seconds)
     model = copy.copy(model)
     model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
     layout = SensorLayout.of(model)
@@ -229,27 +232,11 @@ def run(
         out["q_ref"][k0:k1] = np.where(np.isnan(q_ref), out["q"][k0:k1], q_ref)
         out["qd_ref"][k0:k1] = np.where(np.isnan(qd_ref), out["qd"][k0:k1], qd_ref)
         filled = k1
-        if on_chunk is not None and (failure is None or k1 > k0):
-            chunk = Record(**{f: v[k0:k1] for f, v in out.items()}, timestep=dt, gait=gait)
-            try:
-                on_chunk(chunk)
-            except Exception as exc:
-                if failure is not None:
-                    raise failure from exc
-                raise
-        if failure is not None:
-            raise failure
-    meta = {
-        "duration_s": nstep * dt,
-        "commanded_speed_mps": gait.speed,
-        "gait_start_s": gait.start_time,
-        "model": model.names[: model.names.index(b"\0")].decode() if model.names else "",
-        "record_every": record_every,
+        emit_chunk(on_chunk, out, slice(k0, k1), dt, gait, failure)
+    meta = run_meta(model, gait, nstep, record_every) | {
         "control_rate_hz": 1.0 / (sub * dt),
         # Half the hips' fore-aft spacing: the span over which a ground's slope is read.
         "hip_x_m": float(np.mean([abs(g.hip[0]) for g in geoms.values()])),
-        "torque_limit_Nm": model.actuator_forcerange[act, 1].tolist(),
-        "rotor_inertia_kgm2": dict(zip(JOINTS, rotor_inertia(model).tolist(), strict=True)),
     }
     return Record(**out, timestep=dt, gait=gait, meta=meta)
 
