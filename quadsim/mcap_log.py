@@ -345,6 +345,10 @@ class McapLog:
         self._seq = 0
         self.closed = False
         self._broken = False
+        self._write_preamble(metadata)
+
+    def _write_preamble(self, metadata: dict[str, str] | None) -> None:
+        """Magic, header, schemas, channels and the run's Metadata record."""
         self._file.write(MCAP0_MAGIC)
         builder = RecordBuilder()
         Header(profile="ros2", library="quadsim").write(builder)
@@ -395,17 +399,9 @@ class McapLog:
             head = self._headers(channel.id, payload.shape[1], stamps, seq)
             blocks += [head, payload]
             widths.append(head.shape[1] + payload.shape[1])
-        prefix = b""
-        statics: list[tuple[int, int, int]] = []  # (channel id, offset, stamp)
-        if self._start_time is None:
-            msgs = static_messages(self._links, self._urdf, int(stamps[0]))
-            parts = []
-            for channel in self._channels[len(TOPICS) :]:
-                body = msgs[channel.topic]
-                head = self._headers(channel.id, len(body), stamps[:1], np.zeros(1, np.int64))
-                statics.append((channel.id, sum(map(len, parts)), int(stamps[0])))
-                parts.append(head.tobytes() + body)
-            prefix = b"".join(parts)
+        prefix, statics = (
+            self._static_prefix(int(stamps[0])) if self._start_time is None else (b"", [])
+        )
         rows = np.concatenate(blocks, axis=1)  # sample-major: log-time order
         # The chunk's bytes without a copy, but for the first, which starts with the statics.
         records = memoryview(prefix + rows.tobytes() if prefix else rows.reshape(-1))
@@ -418,13 +414,36 @@ class McapLog:
         for channel, first in zip(self._sample_channels, start_of, strict=True):
             indexes.append((channel.id, np.column_stack((stamps, base + first)).astype("<u8")))
         start, end = int(stamps.min()), int(stamps.max())
+        self._write_whole_chunk(records, start, end, indexes)
+        self._count(n, statics, start, end)
+
+    def _static_prefix(self, stamp: int) -> tuple[bytes, list[tuple[int, int, int]]]:
+        """The static messages that open the first chunk, and their (channel, offset, stamp)."""
+        msgs = static_messages(self._links, self._urdf, stamp)
+        parts: list[bytes] = []
+        statics: list[tuple[int, int, int]] = []
+        for channel in self._channels[len(TOPICS) :]:
+            body = msgs[channel.topic]
+            head = self._headers(
+                channel.id, len(body), np.array([stamp], np.int64), np.zeros(1, np.int64)
+            )
+            statics.append((channel.id, sum(map(len, parts)), stamp))
+            parts.append(head.tobytes() + body)
+        return b"".join(parts), statics
+
+    def _write_whole_chunk(
+        self, records: memoryview, start: int, end: int, indexes: list[tuple[int, np.ndarray]]
+    ) -> None:
+        """Write a chunk, or nothing: a chunk cut short is truncated away.
+
+        A chunk cut short (full disk, signal) would end the file in a torn record and its index
+        in the summary: both are dropped, so the file stays readable up to the last whole
+        chunk. If even that fails, the file keeps its .partial name.
+        """
         offset, indexed = self._file.tell(), len(self._chunk_indexes)
         try:
             self._write_chunk(records, start, end, indexes)
         except BaseException:
-            # A chunk cut short (full disk, signal) would end the file in a torn record and
-            # its index in the summary: drop both, so the file stays readable up to the last
-            # whole chunk. If even that fails, the file keeps its .partial name.
             del self._chunk_indexes[indexed:]
             try:
                 self._file.seek(offset)
@@ -432,7 +451,9 @@ class McapLog:
             except OSError:
                 self._broken = True
             raise
-        # Counted only once the chunk is in the file, so the summary matches it.
+
+    def _count(self, n: int, statics: list[tuple[int, int, int]], start: int, end: int) -> None:
+        """Count a written chunk's messages and times (the summary must match the file)."""
         for channel in self._sample_channels:
             self._counts[channel.id] += n
         for cid, _, _ in statics:
