@@ -213,7 +213,7 @@ def summary(rec: Record, mass: float, terrain: Terrain | None = None) -> dict:
     w = steady if steady is not None else gait_window(rec)
     roll, pitch = roll_pitch(rec)
     x = rec.trunk_pos[:, 0]
-    if terrain is not None:
+    if terrain is not None and terrain.spec.kind != "flat":
         under = terrain.height(x, rec.trunk_pos[:, 1])
         slope = ground_pitch(terrain, x, rec.meta["hip_x_m"])
     else:

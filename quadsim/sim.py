@@ -509,6 +509,8 @@ def run_meta(model: mujoco.MjModel, gait: Gait, nstep: int, record_every: int) -
         "record_every": record_every,
         "rotor_inertia_kgm2": dict(zip(JOINTS, rotor_inertia(model).tolist(), strict=True)),
         "torque_limit_Nm": np.where(limited, model.actuator_forcerange[act, 1], np.inf).tolist(),
+        # Half the hips' fore-aft spacing: the span over which a ground's slope is read.
+        "hip_x_m": float(np.mean([abs(g.hip[0]) for g in leg_geometries(model).values()])),
     }
 
 

@@ -258,3 +258,14 @@ def test_cli_rejects_a_bad_terrain_before_running(load_script, tmp_path, capsys)
     study = load_script("terrain_study")
     assert study.main(["--speed", "2", "--out", str(tmp_path / "s")]) == 2
     assert "--speed 2: valid range [0.1, 0.6] m/s" in capsys.readouterr().err
+
+
+def test_the_default_flat_terrain_runs_in_servo_mode(load_script, tmp_path):
+    """run_trot.py passes the flat terrain to every run: a servo run must not need it."""
+    run_trot = load_script("run_trot")
+    out = tmp_path / "servo"
+    argv = ["--control", "servo", "--duration", "3", "--out", str(out), "--quiet", "--no-rerun"]
+    assert run_trot.main(argv) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["terrain"] == "flat" and s["control_mode"] == "servo"
+    assert s["min_trunk_clearance_m"] == pytest.approx(min(0.5, s["min_trunk_height_m"]), abs=0.1)

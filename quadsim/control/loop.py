@@ -235,8 +235,6 @@ def run(
         emit_chunk(on_chunk, out, slice(k0, k1), dt, gait, failure)
     meta = run_meta(model, gait, nstep, record_every) | {
         "control_rate_hz": 1.0 / (sub * dt),
-        # Half the hips' fore-aft spacing: the span over which a ground's slope is read.
-        "hip_x_m": float(np.mean([abs(g.hip[0]) for g in geoms.values()])),
     }
     return Record(**out, timestep=dt, gait=gait, meta=meta)
 
