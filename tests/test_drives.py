@@ -385,7 +385,8 @@ def test_size_drives_main_writes_json_and_csv(size_drives, short_run, capsys):
     assert size_drives.main([str(short_run)]) == 0
     out = capsys.readouterr().out
     assert "Per role" in out and "wrote json" in out
-    assert "torque incl. inertia" in out and "Where each role's peak comes from" in out
+    assert "need peak   SF x peak |tau + J_refl qdd|" in out  # the key says what is in it
+    assert "Where each role's peak comes from" in out
     assert "inertia unknown" in out and "DAMIAO DM-J8009-2EC" in out
     doc = json.loads((short_run / "drives.json").read_text())
     assert doc["inertia_included"] is True
@@ -413,6 +414,32 @@ def test_size_drives_main_writes_json_and_csv(size_drives, short_run, capsys):
     assert [r["name"] for r in rows if r["group"] == "joint"] == list(JOINTS)
     assert len(rows) == 15
     assert all(float(r["peak_torque_incl_inertia_nm"]) > 0 for r in rows)
+
+
+# 2: the knees get the 45-character MG8016-6 Duo; 3: the knees are uncovered.
+@pytest.mark.parametrize("factor", ["2", "3"])
+def test_printed_table_fits_100_columns_and_names_every_drive(
+    size_drives, short_run, tmp_path, capsys, factor
+):
+    argv = [str(short_run), "--safety-factor", factor, "--out", str(tmp_path)]
+    assert size_drives.main(argv) == 0
+    out = capsys.readouterr().out
+    too_wide = [line for line in out.splitlines() if len(line) > 100]
+    assert not too_wide
+    doc = json.loads((tmp_path / "drives.json").read_text())
+    labels = {s["drive"]["label"] for s in doc["joints"] + doc["roles"]}
+    assert max(len(x) for x in labels) > 40  # one the old 40-character column cut
+    for label in labels:
+        assert label in out
+    # The bare motors' labels are the catalogue's longest (88 characters with the reducer).
+    cat = D.load_catalogue()
+    bare = D.Catalogue({k: m for k, m in cat.motors.items() if m.kind == "bare"}, cat.reducers)
+    res = D.size_drives(D.load_requirements(short_run), bare)
+    table = D.format_table(res)
+    assert max(len(line) for line in table.splitlines()) <= 100
+    assert max(len(s.drive.label) for s in res.roles) > 80
+    for s in res.joints + res.roles:
+        assert s.drive.label in table
 
 
 def test_size_drives_main_out_and_factors(size_drives, short_run, tmp_path, capsys):
@@ -590,7 +617,10 @@ def test_drive_without_inertia_data_is_evaluated_and_flagged(inertia_cat):
     assert res.joints[0].need.reflected_inertia_kgm2 == 0.0  # no term could be added
     table = D.format_table(res)
     rows = [line for line in table.splitlines() if line.startswith(("FL_hip", "hip "))]
-    assert len(rows) == 2 and all(r.endswith("inertia unknown") for r in rows)
+    # The key column marks the drive, the legend names it, the key says what the mark means.
+    assert len(rows) == 2 and all(r.split("|")[1].split()[0] == "D1*" for r in rows)
+    assert "  D1*  No-data QDD" in table.splitlines()
+    assert "'*': the catalogue lacks (part of) its inertia" in table
     assert "order 4 x No-data QDD for the hip joints" in table
     doc = D.result_to_dict(res, inertia_cat)
     assert doc["joints"][0]["drive"]["inertia_missing"] == ["motor rotor"]
