@@ -1,0 +1,91 @@
+"""Choose a motor and reducer per joint from a run's (or a sweep's) joint loads.
+
+Reads RUN_DIR/summary.json and the run's MCAP (torque-speed operating points, and the joint
+accelerations for each drive's reflected rotor inertia: torque tau + J N^2 qdd sample by
+sample), or a sweep results JSON (worst case over its ok variants; no time series, so no
+inertia term), checks every drive in models/drives.toml with the safety factors, prints the
+table and writes drives.json and drives.csv.
+
+Example: python scripts/size_drives.py runs/trot --safety-factor 1.5 --speed-factor 1.2
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+from quadsim.cli import EXIT_FAILED, ArgumentParser, run_cli
+from quadsim.drives import (
+    DEFAULT_SAFETY_FACTOR,
+    DEFAULT_SPEED_FACTOR,
+    WINDOWS,
+    format_table,
+    load_catalogue,
+    load_requirements,
+    size_drives,
+    write_outputs,
+)
+from quadsim.errors import ConfigError
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("source", type=Path, help="run directory, its summary.json, or a sweep JSON")
+    p.add_argument(
+        "--safety-factor",
+        type=float,
+        default=DEFAULT_SAFETY_FACTOR,
+        help=f"factor on torque, [1, 10] ({DEFAULT_SAFETY_FACTOR:g})",
+    )
+    p.add_argument(
+        "--speed-factor",
+        type=float,
+        default=DEFAULT_SPEED_FACTOR,
+        help=f"factor on speed, [1, 10] ({DEFAULT_SPEED_FACTOR:g})",
+    )
+    p.add_argument(
+        "--catalogue", type=Path, default=None, help="drive catalogue (models/drives.toml)"
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="output folder (default: the run directory, or the sweep JSON's folder)",
+    )
+    p.add_argument(
+        "--window",
+        choices=WINDOWS,
+        default="whole",
+        help="what a run's loads cover: 'whole' (every sample: start, ramps, stops; the "
+        "default) or 'steady' (the steady window only)",
+    )
+    p.add_argument("--strict", action="store_true", help="exit 1 when a joint or role is uncovered")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command on ``argv`` (default: the process's arguments); the exit code."""
+    try:
+        args = _parser().parse_args(argv)
+    except SystemExit as exc:  # argparse already printed the usage error
+        return int(exc.code or 0)
+
+    def job() -> int:
+        for flag in ("safety_factor", "speed_factor"):
+            value = getattr(args, flag)
+            if not math.isfinite(value):
+                raise ConfigError(f"--{flag.replace('_', '-')} = {value}; must be finite")
+        catalogue = load_catalogue(args.catalogue)
+        reqs = load_requirements(args.source, args.window)
+        result = size_drives(reqs, catalogue, args.safety_factor, args.speed_factor)
+        print(format_table(result))
+        src = args.source
+        out = args.out or (src if src.is_dir() else src.parent)
+        for kind, path in write_outputs(result, out, catalogue).items():
+            print(f"wrote {kind}: {path}")
+        if args.strict and result.uncovered:
+            return EXIT_FAILED
+        return 0
+
+    return run_cli(job)
