@@ -56,3 +56,13 @@ def run_main(
     except SystemExit as exc:  # argparse already printed the usage error (or --help)
         return int(exc.code or 0)
     return run_cli(lambda: job(args))
+
+
+def markdown_table(rows: list[dict]) -> str:
+    """Rows of a study as a Markdown table (the keys of the first row as columns)."""
+    keys = list(rows[0])
+    lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
+    for r in rows:
+        cells = [f"{v:.3f}" if isinstance(v, float) else str(v) for v in r.values()]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)

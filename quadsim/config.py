@@ -190,3 +190,26 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: not valid TOML ({exc})") from None
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
+
+
+def shipped_file(path: str | Path, folder: Path, kind: str) -> Path:
+    """A data file's path; a bare name (no suffix, no folder) means ``folder/<name>.toml``.
+
+    A bare name is a shipped file whatever the working directory holds.
+
+    Args:
+      path: A file, or the name of a shipped one.
+      folder: Where the shipped files are (``gaits/``, ``missions/``, ``terrains/``).
+      kind: What the files are, for the error ("gait", "mission", "terrain").
+
+    Raises:
+      ConfigError: A bare name that is not shipped, listing the shipped ones.
+    """
+    path = Path(path)
+    if path.suffix != ".toml" and (path.parent == Path(".") or not path.is_file()):
+        candidate = folder / f"{path.name}.toml"
+        if not candidate.exists():
+            known = ", ".join(sorted(p.stem for p in folder.glob("*.toml")))
+            raise ConfigError(f"{kind} {str(path)!r} not found; shipped {kind}s: {known}")
+        return candidate
+    return path

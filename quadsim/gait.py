@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quadsim.config import from_mapping, read_toml, spec
+from quadsim.config import from_mapping, read_toml, shipped_file, spec
 from quadsim.control.config import ControlConfig
 from quadsim.errors import ConfigError, ReachError
 from quadsim.kinematics import LegGeometry, inverse_kinematics
@@ -183,14 +183,7 @@ def load_gait(path: str | Path) -> Gait:
     Raises:
       ConfigError: Unknown key, wrong type or value out of range, naming the field.
     """
-    path = Path(path)
-    # A bare name (no suffix, no folder) is a shipped gait, whatever the working directory holds.
-    if path.suffix != ".toml" and (path.parent == Path(".") or not path.is_file()):
-        candidate = GAITS_DIR / f"{path.name}.toml"
-        if not candidate.exists():
-            known = ", ".join(sorted(p.stem for p in GAITS_DIR.glob("*.toml")))
-            raise ConfigError(f"gait {str(path)!r} not found; shipped gaits: {known}")
-        path = candidate
+    path = shipped_file(path, GAITS_DIR, "gait")
     table = read_toml(path)
     try:
         return from_mapping(Gait, table)

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quadsim.config import from_mapping, read_toml, spec
+from quadsim.config import from_mapping, read_toml, shipped_file, spec
 from quadsim.control.command import SpeedCommand
 from quadsim.errors import ConfigError
 from quadsim.gait import Gait, load_gait
@@ -126,13 +126,7 @@ def load_mission(path: str | Path) -> Mission:
     Raises:
       ConfigError: Unknown key, wrong type or value out of range, naming the field.
     """
-    path = Path(path)
-    if path.suffix != ".toml" and (path.parent == Path(".") or not path.is_file()):
-        candidate = MISSIONS_DIR / f"{path.name}.toml"
-        if not candidate.exists():
-            known = ", ".join(sorted(p.stem for p in MISSIONS_DIR.glob("*.toml")))
-            raise ConfigError(f"mission {str(path)!r} not found; shipped missions: {known}")
-        path = candidate
+    path = shipped_file(path, MISSIONS_DIR, "mission")
     try:
         mission = from_mapping(Mission, read_toml(path))
     except ConfigError as exc:

@@ -27,7 +27,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from quadsim.config import from_mapping, read_toml, spec
+from quadsim.config import from_mapping, read_toml, shipped_file, spec
 from quadsim.contact import load_materials
 from quadsim.errors import ConfigError
 
@@ -84,13 +84,7 @@ def load_terrain(path: str | Path) -> TerrainSpec:
     Raises:
       ConfigError: Unknown key, wrong type or value out of range, naming the field.
     """
-    path = Path(path)
-    if path.suffix != ".toml" and (path.parent == Path(".") or not path.is_file()):
-        candidate = TERRAINS_DIR / f"{path.name}.toml"
-        if not candidate.exists():
-            known = ", ".join(sorted(p.stem for p in TERRAINS_DIR.glob("*.toml")))
-            raise ConfigError(f"terrain {str(path)!r} not found; shipped terrains: {known}")
-        path = candidate
+    path = shipped_file(path, TERRAINS_DIR, "terrain")
     try:
         spec_ = from_mapping(TerrainSpec, read_toml(path))
         if spec_.material:

@@ -10,16 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from quadsim.cli import ArgumentParser, run_main
-
-
-def _table(rows: list[dict]) -> str:
-    keys = list(rows[0])
-    lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
-    for r in rows:
-        cells = [f"{v:.3f}" if isinstance(v, float) else str(v) for v in r.values()]
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+from quadsim.cli import ArgumentParser, markdown_table, run_main
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -36,20 +27,20 @@ def main(argv: list[str] | None = None) -> int:
         if not 6.0 <= args.duration <= 60.0:
             raise ConfigError(f"--duration {args.duration:g}: valid range [6, 60] s")
         print("## Gaits and speeds (model control)\n")
-        print(_table(studies.gaits(args.duration)))
+        print(markdown_table(studies.gaits(args.duration)))
         for mode in ("model",) if args.skip_servo else ("model", "servo"):
             rows, worst = studies.gain_sensitivity(mode, duration=args.duration)
             print(f"\n## Gain sensitivity, {mode} mode (default trot)\n")
-            print(_table(rows))
+            print(markdown_table(rows))
             print(
                 f"\nworst change over hips and knees against scale 1.0: p95 "
                 f"{100 * worst['p95']:.1f}%, peak {100 * worst['peak']:.1f}%"
             )
         push, heavy = studies.robustness()
         print("\n## A 15 N s lateral push at 6 s (model control)\n")
-        print(_table(push))
+        print(markdown_table(push))
         print("\n## 10 kg more payload (model control)\n")
-        print(_table(heavy))
+        print(markdown_table(heavy))
         return 0
 
     return run_main(parser, argv, job)

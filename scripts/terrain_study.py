@@ -15,16 +15,7 @@ import math
 import sys
 from pathlib import Path
 
-from quadsim.cli import ArgumentParser, run_main
-
-
-def _table(rows: list[dict]) -> str:
-    keys = list(rows[0])
-    lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
-    for r in rows:
-        cells = [f"{v:.3f}" if isinstance(v, float) else str(v) for v in r.values()]
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+from quadsim.cli import ArgumentParser, markdown_table, run_main
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -47,15 +38,15 @@ def main(argv: list[str] | None = None) -> int:
             raise ConfigError(f"--speed {args.speed:g}: valid range [0.1, 0.6] m/s")
         envelope, selection = studies.terrains(args.out, args.speed)
         print(f"## Envelope per terrain (trot {args.speed:g} m/s, whole run, worst leg)\n")
-        print(_table(envelope))
+        print(markdown_table(envelope))
         print("\n## Drive per role (size_drives, whole run; need peak / continuous)\n")
-        print(_table(selection))
+        print(markdown_table(selection))
         if args.cost:
             print("\n## Wall time per simulated second (trot 0.3 m/s, 6 s runs, no logs)\n")
-            print(_table(studies.terrain_cost()))
+            print(markdown_table(studies.terrain_cost()))
         if args.variants:
             print("\n## Beyond the acceptance runs (15 s each, no logs)\n")
-            print(_table(studies.terrain_variants()))
+            print(markdown_table(studies.terrain_variants()))
         return 0
 
     return run_main(parser, argv, job)
