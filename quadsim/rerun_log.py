@@ -2,60 +2,271 @@
 
 Everything is sent column-wise (``send_columns``) on the duration timeline ``sim_time``:
 
-* ``joints/<joint>/torque`` [N m], ``joints/<joint>/angle`` [rad], ``joints/<joint>/setpoint``;
+* ``joints/<joint>/torque`` [N m], ``joints/<joint>/angle`` [rad] (measured, q),
+  ``joints/<joint>/setpoint`` [rad] (the controller's reference, q_ref);
 * ``feet/<leg>/normal_force`` [N];
 * ``world/trunk_path`` (the trunk's path) and ``world/<body>`` transforms moving the robot's
   visual meshes (sampled at ``frame_rate``, video-like, to keep files small).
 
-The stored default blueprint shows the 3D view beside the torque and angle of the hip and knee
-of FR and RL (the paper's right-front and left-back legs).
+Every series carries a static ``SeriesLines`` naming it with its unit (the legend shows it).
+The stored default blueprint (:func:`blueprint`) shows the 3D view, following the trunk, beside
+the torque and angle of the hip and knee of FR and RL (the paper's right-front and left-back
+legs), the feet's normal forces and the abduction joints.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import enum
+import hashlib
+import json
+import math
+import os
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import IO
+from urllib.parse import quote
+from urllib.request import urlopen
 
 import mujoco
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from quadsim.errors import ConfigError, QuadsimError
 from quadsim.params import JOINTS, LEGS
 from quadsim.sim import Record, concat
 
 APP_ID = "quadsim"
+DEFAULT_RECORDING_ID = "quadsim-run"
+"""The id of a recording written without one of its own (:func:`recording_id` gives one)."""
 PAPER_FIGURES = (
-    ("Fig. 6: hip, right front (FR)", "FR_hip"),
-    ("Fig. 7: knee, right front (FR)", "FR_knee"),
-    ("Fig. 8: hip, left back (RL)", "RL_hip"),
-    ("Fig. 9: knee, left back (RL)", "RL_knee"),
+    ("Fig. 6 FR hip", "FR_hip"),
+    ("Fig. 7 FR knee", "FR_knee"),
+    ("Fig. 8 RL hip", "RL_hip"),
+    ("Fig. 9 RL knee", "RL_knee"),
 )
+"""(title, joint) of the paper's figures: hip and knee of the right-front and left-back legs."""
+ABDUCTION_JOINTS = tuple(f"{leg}_abduction" for leg in LEGS)
+LEG_COLORS = {
+    "FL": (31, 119, 180),
+    "FR": (214, 39, 40),
+    "RL": (44, 160, 44),
+    "RR": (148, 103, 189),
+}
+"""One colour per leg, the same in every plot (matplotlib's tab10)."""
+SETPOINT_COLOR = (35, 35, 35)
+"""The setpoints' colour: a thin dark line through the measured angle's wide coloured band.
+
+Rerun draws the setpoint over the measured angle whatever the order of the view's contents;
+drawn in a lighter tint of the leg's colour it hid the measured angle where the two agree.
+"""
+TRUNK_VISUAL = "/world/trunk/trunk_visual"
+"""The trunk's mesh, which the 3D view's eye tracks (see :func:`blueprint`)."""
+EYE_POSITION = (1.0, -1.45, 0.75)
+"""Where the 3D view's eye starts [m], world frame: ahead of the robot, on its right, above."""
+EYE_TARGET = (0.0, 0.0, 0.3)
+"""What the eye looks at [m]: near the trunk's start (0, 0, 0.46 m) and the feet under it."""
 
 
-def blueprint() -> rrb.Blueprint:
-    """3D view on the left, the paper's four torque/angle figures on the right."""
-    plots = []
+def _leg(joint: str) -> str:
+    return joint.split("_", 1)[0]
+
+
+def _plot(name: str, contents: Sequence[str], *, legend: bool = True) -> rrb.TimeSeriesView:
+    """A time series view of ``contents`` whose lines keep their peaks at any zoom.
+
+    By default Rerun averages the samples falling in one pixel, which shrank a 33.6 N m torque
+    peak to ~20 N m on a zoomed-out plot (docs/logs.md); MinMax draws both extremes of every
+    pixel instead. Rerun 0.41's ScalarAxis has no label, so the unit is in the view's name and
+    in the series' names.
+    """
+    minmax = rr.SeriesLines.from_fields(aggregation_policy=rr.components.AggregationPolicy.MinMax)
+    return rrb.TimeSeriesView(
+        name=name,
+        origin="/",
+        contents=list(contents),
+        defaults=[minmax],
+        plot_legend=rrb.PlotLegend(rrb.Corner2D.LeftTop, visible=legend),
+    )
+
+
+def blueprint(
+    *,
+    eye_position: Sequence[float] = EYE_POSITION,
+    eye_target: Sequence[float] = EYE_TARGET,
+    tracking_entity: str = TRUNK_VISUAL,
+) -> rrb.Blueprint:
+    """The 3D view on the left, following the trunk; Figs. 6-9, feet and abduction on the right.
+
+    The right side is a 3 x 2 grid: the paper's four figures keep their 2 x 2 places (hip and
+    knee of FR above those of RL, each torque above angle, the measured angle q a wide
+    coloured line and its setpoint q_ref a thin dark one), with the feet's normal forces and
+    the four abduction joints in the third column. Every plot aggregates with MinMax, so
+    peaks survive any zoom.
+
+    Args:
+      eye_position: Start of the 3D view's eye [m], world frame.
+      eye_target: Point the eye looks at and orbits [m], world frame.
+      tracking_entity: Entity the eye follows; one with geometry (a transform alone has no
+        bounding box, and tracking ``/world/trunk`` itself left the eye where it was).
+    """
+    view3d = rrb.Spatial3DView(
+        name="robot (the eye follows the trunk)",
+        origin="/world",
+        # Without an eye the view opens fitted to the whole scene, the 40 x 40 m ground, where
+        # the robot is a few pixels; and a walking robot leaves any fixed framing.
+        eye_controls=rrb.EyeControls3D(
+            kind=rrb.Eye3DKind.Orbital,
+            position=tuple(eye_position),
+            look_target=tuple(eye_target),
+            eye_up=(0.0, 0.0, 1.0),
+            tracking_entity=tracking_entity,
+        ),
+    )
+    cells = []
     for title, joint in PAPER_FIGURES:
-        plots.append(
+        cells.append(
             rrb.Vertical(
-                rrb.TimeSeriesView(name=f"{title}: torque [N m]", origin=f"/joints/{joint}/torque"),
-                rrb.TimeSeriesView(name=f"{title}: angle [rad]", origin=f"/joints/{joint}/angle"),
+                _plot(f"{title} torque [N m]", [f"/joints/{joint}/torque"], legend=False),
+                _plot(
+                    f"{title} angle [rad]",
+                    [f"/joints/{joint}/angle", f"/joints/{joint}/setpoint"],
+                ),
             )
         )
+    feet = rrb.Vertical(
+        *(
+            _plot(f"{where} feet normal force [N]", [f"/feet/{leg}/normal_force" for leg in legs])
+            for where, legs in (("front", ("FL", "FR")), ("back", ("RL", "RR")))
+        )
+    )
+    abduction = rrb.Vertical(
+        _plot("abduction torque [N m]", [f"/joints/{j}/torque" for j in ABDUCTION_JOINTS]),
+        _plot(
+            "abduction angle [rad], q_ref dark",
+            [f"/joints/{j}/{s}" for j in ABDUCTION_JOINTS for s in ("angle", "setpoint")],
+            legend=False,  # eight entries would cover the plot; the colours are the legs'
+        ),
+    )
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial3DView(name="robot", origin="/world"),
-            rrb.Grid(*plots),
+            view3d,
+            rrb.Grid(cells[0], cells[1], feet, cells[2], cells[3], abduction, grid_columns=3),
             column_shares=[2, 3],
         ),
         collapse_panels=True,
     )
 
 
+def series_styles(*, setpoints: bool = True) -> dict[str, rr.SeriesLines]:
+    """The static ``SeriesLines`` of every scalar entity: legend names with units, colours.
+
+    Args:
+      setpoints: Include the setpoint series (a record without setpoints logs none).
+    """
+    styles: dict[str, rr.SeriesLines] = {}
+    for joint in JOINTS:
+        color = LEG_COLORS[_leg(joint)]
+        styles[f"joints/{joint}/torque"] = rr.SeriesLines(
+            names=f"{joint} [N m]", colors=color, widths=1.0
+        )
+        styles[f"joints/{joint}/angle"] = rr.SeriesLines(
+            names=f"{joint} q [rad]", colors=color, widths=2.5
+        )
+        if setpoints:
+            styles[f"joints/{joint}/setpoint"] = rr.SeriesLines(
+                names=f"{joint} q_ref [rad]", colors=SETPOINT_COLOR, widths=1.0
+            )
+    for leg in LEGS:
+        styles[f"feet/{leg}/normal_force"] = rr.SeriesLines(
+            names=f"{leg} foot [N]", colors=LEG_COLORS[leg], widths=1.0
+        )
+    return styles
+
+
+def _canonical(value: object, where: str) -> object:
+    """``value`` as plain JSON types, the same for equal inputs (for :func:`recording_id`)."""
+    if value is None or isinstance(value, bool | int | str):
+        return value
+    if isinstance(value, float):
+        # JSON writes the shortest text that round-trips; it has no NaN or inf: tag them, so
+        # that they cannot meet the string "nan".
+        return value if math.isfinite(value) else {"__float__": repr(value)}
+    if isinstance(value, np.generic):
+        return _canonical(value.item(), where)
+    if isinstance(value, np.ndarray):
+        return [_canonical(v, where) for v in value.tolist()]
+    if isinstance(value, enum.Enum):
+        return _canonical(value.value, where)
+    if isinstance(value, Path):
+        return str(value)
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        fields = {f.name: getattr(value, f.name) for f in dataclasses.fields(value)}
+        return {"__type__": type(value).__name__, **_canonical(fields, where)}
+    if isinstance(value, Mapping):
+        return {
+            str(k): _canonical(v, f"{where}.{k}")
+            for k, v in sorted(value.items(), key=lambda kv: str(kv[0]))
+        }
+    if isinstance(value, list | tuple):
+        return [_canonical(v, f"{where}[{i}]") for i, v in enumerate(value)]
+    if isinstance(value, set | frozenset):
+        return sorted((_canonical(v, where) for v in value), key=repr)
+    raise TypeError(
+        f"recording_id: inputs{where} is a {type(value).__name__}; valid: None, bool, int, float, "
+        "str, Path, numpy arrays and scalars, enums, dataclasses, mappings, lists, tuples, sets"
+    )
+
+
+def recording_id(inputs: Mapping[str, object], out_dir: str | Path) -> str:
+    """A recording id that names one run: a hash of its inputs and its output folder.
+
+    The inputs are written as canonical JSON (keys sorted, dataclasses by field with their
+    class name, numpy arrays and tuples as lists, floats by their shortest round-trip text)
+    and hashed with the resolved folder, so rerunning the same command into the same folder
+    gives the same id, and any change of an input or of the folder another one. An int and
+    the equal float (10 and 10.0) spell differently: pass each input in one type. The viewer
+    merges recordings of equal id: distinct ids keep two runs opened together apart.
+
+    Args:
+      inputs: What decides the run (gait, duration, control mode, parameters, ...), by name.
+      out_dir: The run's output folder (resolved, so a relative and an absolute spelling of
+        one folder give one id; it need not exist yet).
+
+    Returns:
+      ``"quadsim-"`` and 32 hex digits (128 bits of SHA-256).
+
+    Raises:
+      TypeError: An input that has no canonical JSON form, naming where it is.
+    """
+    if not isinstance(inputs, Mapping):
+        raise TypeError(f"recording_id: inputs is a {type(inputs).__name__}; valid: a mapping")
+    text = json.dumps(
+        {"inputs": _canonical(dict(inputs), ""), "out_dir": str(Path(out_dir).resolve())},
+        sort_keys=True,
+        separators=(",", ":"),
+        ensure_ascii=True,
+    )
+    return f"quadsim-{hashlib.sha256(text.encode()).hexdigest()[:32]}"
+
+
 def _time_column(t: np.ndarray) -> rr.TimeColumn:
     # Integer nanoseconds: float seconds lose a nanosecond on some samples (shared API notes).
     ns = np.round(np.asarray(t) * 1e9).astype(np.int64)
     return rr.TimeColumn("sim_time", duration=ns.astype("timedelta64[ns]"))
+
+
+def trunk_visual(model: mujoco.MjModel) -> str:
+    """Entity of the trunk's first visual mesh (what the 3D eye tracks), or TRUNK_VISUAL."""
+    for g in _visual_geoms(model):
+        if model.body(model.geom_bodyid[g]).name == "trunk":
+            return f"/world/trunk/{model.geom(g).name or f'geom{g}'}"
+    return TRUNK_VISUAL
 
 
 def _visual_geoms(model: mujoco.MjModel) -> list[int]:
@@ -127,8 +338,18 @@ def hfield_mesh(model: mujoco.MjModel, geom: int) -> tuple[np.ndarray, np.ndarra
     return verts.astype(np.float32), faces.astype(np.uint32)
 
 
-def log_static(rec_stream: rr.RecordingStream, model: mujoco.MjModel) -> None:
-    """Meshes of the robot (in their bodies) and the ground."""
+def log_static(
+    rec_stream: rr.RecordingStream, model: mujoco.MjModel, *, setpoints: bool = True
+) -> None:
+    """Meshes of the robot (in their bodies), the ground, and the plots' series styles.
+
+    Args:
+      rec_stream: The recording.
+      model: The scene model.
+      setpoints: Style the setpoint series too (see :func:`series_styles`).
+    """
+    for path, style in series_styles(setpoints=setpoints).items():
+        rec_stream.log(path, style, static=True)
     rec_stream.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     rec_stream.log(
         "world/ground",
@@ -184,9 +405,16 @@ class RrdLog:
       model: The scene model (meshes and kinematics).
       sample_period: Time between recorded samples [s] (timestep x record_every).
       frame_rate: Rate of the 3D transforms [Hz]; plots keep every recorded sample.
-      recording_id: Fixed id, so the same run gives the same recording.
+      recording_id: The recording's id; :func:`recording_id` derives one per run from its
+        inputs and folder. The viewer merges recordings of equal id, so two runs written
+        with the default one show as one when opened together.
       spawn: Also stream to a freshly spawned Rerun viewer.
       batch_seconds: Chunks are sent once this much simulated time has gathered [s].
+      setpoints: Log ``joints/<joint>/setpoint`` (q_ref). False for a record whose q_ref is
+        not the controller's (one rebuilt from an MCAP file, which holds no setpoints).
+
+    Raises:
+      ConfigError: An empty or non-string ``recording_id``.
     """
 
     def __init__(
@@ -196,14 +424,22 @@ class RrdLog:
         *,
         sample_period: float,
         frame_rate: float = 60.0,
-        recording_id: str = "quadsim-run",
+        recording_id: str = DEFAULT_RECORDING_ID,
         spawn: bool = False,
         batch_seconds: float = 5.0,
+        setpoints: bool = True,
     ) -> None:
+        if not isinstance(recording_id, str) or not recording_id.strip():
+            raise ConfigError(
+                f"recording_id = {recording_id!r}; valid: a non-empty string "
+                "(rerun_log.recording_id(inputs, out_dir) gives one per run)"
+            )
         self.path = Path(path)
         self.model = model
+        self.recording_id = recording_id
+        self.setpoints = setpoints
         self._stream = rr.RecordingStream(APP_ID, recording_id=recording_id)
-        bp = blueprint()
+        bp = blueprint(tracking_entity=trunk_visual(model))
         self._spawned = spawn
         if spawn:
             # save() alone would replace the viewer's sink: start the viewer without
@@ -212,7 +448,7 @@ class RrdLog:
             self._stream.set_sinks(rr.GrpcSink(), rr.FileSink(self.path), default_blueprint=bp)
         else:
             self._stream.save(self.path, default_blueprint=bp)
-        log_static(self._stream, model)
+        log_static(self._stream, model, setpoints=setpoints)
         self._frame_step = max(1, int(round(1.0 / (frame_rate * sample_period))))
         self._samples = 0
         self._path_points: list[np.ndarray] = []
@@ -246,8 +482,11 @@ class RrdLog:
         n = len(rec)
         stream = self._stream
         tcol = _time_column(rec.time)
+        series = [("torque", rec.torque), ("angle", rec.q)]
+        if self.setpoints:
+            series.append(("setpoint", rec.q_ref))
         for j, joint in enumerate(JOINTS):
-            for name, arr in (("torque", rec.torque), ("angle", rec.q), ("setpoint", rec.q_ref)):
+            for name, arr in series:
                 stream.send_columns(
                     f"joints/{joint}/{name}",
                     indexes=[tcol],
@@ -305,10 +544,20 @@ def write_rrd(
     model: mujoco.MjModel,
     *,
     frame_rate: float = 60.0,
-    recording_id: str = "quadsim-run",
+    recording_id: str = DEFAULT_RECORDING_ID,
     spawn: bool = False,
+    setpoints: bool = True,
 ) -> Path:
     """Write a whole record to an ``.rrd`` file with its blueprint (see :class:`RrdLog`).
+
+    Args:
+      path: Output file.
+      rec: The record.
+      model: The scene model.
+      frame_rate: Rate of the 3D transforms [Hz].
+      recording_id: The recording's id (:func:`recording_id` derives one per run).
+      spawn: Also stream to a freshly spawned Rerun viewer.
+      setpoints: Log the setpoints (q_ref); False when ``rec.q_ref`` is not the controller's.
 
     Returns:
       The path written.
@@ -321,6 +570,7 @@ def write_rrd(
         frame_rate=frame_rate,
         recording_id=recording_id,
         spawn=spawn,
+        setpoints=setpoints,
     )
     per = log.batch_samples  # whole batches, as a run sends them
     for k in range(0, len(rec), per):
@@ -349,3 +599,141 @@ def read_scalars(path: str | Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         order = np.argsort(t, kind="stable")
         out[entity] = (t[order] / 1e9, v[order])
     return out
+
+
+# --------------------------------------------------------------------------------------------
+# Starting a viewer (scripts/replay.py, scripts/screenshot_viewer.py)
+# --------------------------------------------------------------------------------------------
+
+WEB_VIEWER_PORT = 19090
+"""Our default HTTP port for the web viewer (not Rerun's 9090)."""
+GRPC_PORT = 19876
+"""Our default port for the web viewer's data server. Not Rerun's 9876: a ``rerun FILE`` run
+elsewhere on the machine streams into whatever viewer listens there."""
+PORT_RANGE = (1024, 65535)
+"""Ports a viewer may be served on (below 1024 needs root)."""
+
+
+class ViewerError(QuadsimError):
+    """A viewer could not start; the message names the ways out."""
+
+
+def rerun_command() -> list[str]:
+    """The command that starts the ``rerun`` CLI shipped in rerun-sdk.
+
+    The binary itself rather than ``python -m rerun``: that wrapper runs the binary as a child
+    that outlives it when the wrapper is terminated, leaving a server on its ports.
+    """
+    override = os.environ.get("RERUN_CLI_PATH")  # as rerun_cli itself honours it
+    if override:
+        return [override]
+    try:
+        import rerun_cli
+    except ImportError:
+        return [sys.executable, "-m", "rerun"]
+    folder = Path(rerun_cli.__file__).parent
+    exe = "rerun.exe" if sys.platform.startswith("win") else "rerun"
+    for candidate in (folder / "Rerun.app" / "Contents" / "MacOS" / "Rerun", folder / exe):
+        if candidate.is_file():
+            return [str(candidate)]
+    return [sys.executable, "-m", "rerun"]
+
+
+def check_port(port: object, flag: str) -> int:
+    """``port`` as an int in :data:`PORT_RANGE`.
+
+    Raises:
+      ConfigError: Naming ``flag`` and the valid range.
+    """
+    lo, hi = PORT_RANGE
+    if isinstance(port, bool) or not isinstance(port, int) or not lo <= port <= hi:
+        raise ConfigError(f"{flag} {port!r}: valid range {lo}-{hi}")
+    return port
+
+
+def port_in_use(port: int, host: str = "127.0.0.1") -> bool:
+    """True when ``host:port`` cannot be bound (another server listens there)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        try:
+            sock.bind((host, port))
+        except OSError:
+            return True
+    return False
+
+
+def web_viewer_url(web_port: int, grpc_port: int, host: str = "127.0.0.1") -> str:
+    """The address that opens the web viewer on its data server's recordings.
+
+    Rerun prints one naming ``localhost``, which a browser may resolve to ::1 where nothing
+    listens: this one names the loopback address the servers are bound to.
+    """
+    data = f"rerun+http://{host}:{grpc_port}/proxy"
+    return f"http://{host}:{web_port}/?url={quote(data, safe='')}"
+
+
+def start_web_viewer(
+    rrd: str | Path,
+    *,
+    web_port: int = WEB_VIEWER_PORT,
+    grpc_port: int = GRPC_PORT,
+    timeout: float = 30.0,
+    log: IO[bytes] | int | None = subprocess.DEVNULL,
+) -> subprocess.Popen:
+    """Serve ``rrd`` in Rerun's web viewer on 127.0.0.1; return once its page answers.
+
+    Args:
+      rrd: The recording to serve.
+      web_port: HTTP port of the viewer's page (``--web-viewer-port``).
+      grpc_port: Port of the data server the page reads from (``--port``).
+      timeout: How long to wait for the page [s].
+      log: Where the server's output goes (a file, or DEVNULL).
+
+    Returns:
+      The running server; stop it with :func:`stop`.
+
+    Raises:
+      ConfigError: A bad or busy port, naming it.
+      ViewerError: The server exited or did not answer within ``timeout``.
+    """
+    check_port(web_port, "--port")
+    check_port(grpc_port, "--grpc-port")
+    if web_port == grpc_port:
+        raise ConfigError(f"--port and --grpc-port are both {web_port}; they must differ")
+    for port, flag in ((web_port, "--port"), (grpc_port, "--grpc-port")):
+        if port_in_use(port):
+            raise ConfigError(f"{flag} {port} is in use on 127.0.0.1; choose another port")
+    cmd = [*rerun_command(), "--web-viewer", "--bind", "127.0.0.1"]
+    cmd += ["--web-viewer-port", str(web_port), "--port", str(grpc_port), str(rrd)]
+    proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=log, stderr=log)
+    deadline = time.monotonic() + timeout
+    page = f"http://127.0.0.1:{web_port}/"
+    try:
+        while True:
+            code = proc.poll()
+            if code is not None:
+                raise ViewerError(
+                    f"the Rerun web viewer exited at once (exit {code}): {' '.join(cmd)}"
+                )
+            try:
+                with urlopen(page, timeout=1.0) as reply:  # our own server, on loopback
+                    if reply.status == 200:
+                        return proc
+            except OSError:
+                pass
+            if time.monotonic() > deadline:
+                raise ViewerError(f"the Rerun web viewer did not answer on {page} in {timeout:g} s")
+            time.sleep(0.2)
+    except BaseException:  # Ctrl-C while waiting too: leave no server behind
+        stop(proc)
+        raise
+
+
+def stop(proc: subprocess.Popen, grace: float = 5.0) -> int:
+    """End a server this process started (terminate, then kill after ``grace`` s); its code."""
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout=grace)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+    return proc.wait()

@@ -225,6 +225,7 @@ class _Logs:
         sample_period: float,
         spawn: bool,
         urdf: str = "",
+        inputs: dict | None = None,
     ) -> None:
         self.out_dir, self.name = out_dir, name
         self.mcap = (
@@ -242,8 +243,14 @@ class _Logs:
             from quadsim import rerun_log  # rerun-sdk's import is slow: pay it only when used
 
             try:
+                # Its own recording id: two runs opened together stay two recordings.
+                rid = rerun_log.recording_id(inputs or {"name": name}, out_dir)
                 self.rrd = rerun_log.RrdLog(
-                    out_dir / f"{name}.rrd.partial", model, sample_period=sample_period, spawn=spawn
+                    out_dir / f"{name}.rrd.partial",
+                    model,
+                    sample_period=sample_period,
+                    spawn=spawn,
+                    recording_id=rid,
                 )
             except BaseException:
                 if self.mcap is not None:  # nothing ran: leave no file behind
@@ -394,6 +401,18 @@ def run(
         sample_period=float(model.opt.timestep) * record_every,
         spawn=spawn,
         urdf=urdf_mod.urdf_text(model, params) if write_mcap else "",
+        inputs={
+            "name": name,
+            "gait": gait,
+            "duration": float(duration),
+            "control": mode,
+            "gain_scale": float(gain_scale),
+            "push": push,
+            "record_every": record_every,
+            "mission": mission,
+            "terrain": terrain.spec if terrain is not None else None,
+            "params": params,
+        },
     )
     wall["setup"] += time.perf_counter() - t
     bar = Progress(duration, unit="s", desc=f"simulating {name}", enabled=progress)
