@@ -2,13 +2,9 @@
 
 from __future__ import annotations
 
-import pytest
-
 from quadsim import gait as G
 from quadsim import runner
 from quadsim.params import REPO_ROOT
-
-pytest.importorskip("matplotlib")
 
 
 def test_figures_of_a_run_go_into_its_folder(tmp_path, load_script):
