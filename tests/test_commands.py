@@ -15,7 +15,15 @@ def test_the_entry_point_is_declared():
 
 
 def test_every_subcommand_has_a_main():
-    assert set(commands.SUBCOMMANDS) == {"run", "replay", "sizing", "sweep", "bench", "build-model"}
+    assert set(commands.SUBCOMMANDS) == {
+        "run",
+        "replay",
+        "sizing",
+        "sweep",
+        "optimize",
+        "bench",
+        "build-model",
+    }
     for module, _ in commands.SUBCOMMANDS.values():
         assert callable(importlib.import_module(module).main), module
 

@@ -1,29 +1,157 @@
-"""Design study: vary gait and model parameters, run the variants in parallel, tabulate envelopes.
+"""Design study: vary the robot, its gait and its controller; run the variants; size the drives.
+
+Axes are dotted paths (leg.thigh_length, mass.payload, body.length, servo.frequency_hz,
+gait.period, control.foothold_k, floor.friction) or the short names speed, period,
+step_height, stance_height, step_length, duty_factor, payload_mass, friction.
 
 Examples:
     python scripts/sweep.py --param speed=0.2:0.5:5 --param step_height=0.04:0.08:3
-    python scripts/sweep.py --param speed=0.2:0.5 --param payload_mass=4:10 --lhs 50
-    python scripts/sweep.py --spec study.toml
-Writes OUT/results.json (readable by scripts/size_drives.py) and OUT/results.csv.
+    python scripts/sweep.py --param leg.thigh_length=0.18:0.24 --param mass.payload=4:10 --lhs 50
+    python scripts/sweep.py --spec study.toml --scheduler local:2
+    python scripts/sweep.py --spec study.toml --scheduler tcp://10.0.0.5:8786 --resume
+Writes OUT/spec.json, OUT/rows.jsonl (a line per finished variant), then OUT/results.json
+(readable by scripts/size_drives.py), OUT/results.csv, and the drive sizing of every design
+with the Pareto front of drive mass vs torque margin: OUT/pareto.json, pareto.csv
+(pareto.png with --plot). docs/sweeps.md is the guide.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 from quadsim.cli import ArgumentParser, run_main
 from quadsim.config import from_mapping
+from quadsim.drives import DEFAULT_SAFETY_FACTOR, DEFAULT_SPEED_FACTOR
 from quadsim.errors import ConfigError
 from quadsim.sweep import (
-    AXES,
+    ALIASES,
     SweepOptions,
     SweepSpec,
+    check_spec,
+    format_pareto,
     load_spec,
+    make_backend,
     parse_axis,
+    parse_set,
     run_sweep,
-    write_results,
+    size_study,
+    variants,
+    write_pareto,
 )
+
+DEFAULT_OUT = Path("runs/sweep")
+
+_STUDY_FLAGS = ("lhs", "seed", "duration", "gait", "params", "set", "control")
+"""Flags that define the study: a --spec file sets these itself."""
+
+
+def add_study_arguments(parser: argparse.ArgumentParser, *, lhs: bool = True) -> None:
+    """The flags that define a study (shared with ``quadsim optimize``)."""
+    parser.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="PATH=LOW:HIGH[:COUNT]",
+        help="an axis: a dotted path (leg.thigh_length, gait.period, control.foothold_k, "
+        f"floor.friction, ...) or one of {', '.join(ALIASES)}",
+    )
+    parser.add_argument("--spec", type=Path, help="study TOML instead of --param (docs/sweeps.md)")
+    if lhs:
+        parser.add_argument("--lhs", type=int, help="Latin hypercube with this many variants")
+    parser.add_argument("--seed", type=int, help="random seed (0)")
+    parser.add_argument("--duration", type=float, help="simulated time per variant [s] (6)")
+    parser.add_argument("--gait", help="gait file or shipped gait name (trot)")
+    parser.add_argument("--params", type=Path, help="robot parameter file (models/quadruped.toml)")
+    parser.add_argument(
+        "--set",
+        action="append",
+        metavar="PATH=VALUE",
+        help="a value set on every variant, e.g. gait.ramp_cycles=1",
+    )
+    parser.add_argument(
+        "--control",
+        choices=("model", "servo"),
+        help="control mode of every variant (default: the gait file's, as run_trot.py)",
+    )
+    parser.add_argument(
+        "--scheduler",
+        help="run on Dask: tcp://HOST:PORT of a running scheduler, or local:N for N "
+        "single-threaded worker processes on 127.0.0.1 (default: local processes)",
+    )
+    parser.add_argument("--workers", type=int, help="local processes (default: one per core)")
+    parser.add_argument("--resume", action="store_true", help="run only what OUT is missing")
+    parser.add_argument("--overwrite", action="store_true", help="start again in a used OUT")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def add_sizing_arguments(parser: argparse.ArgumentParser) -> None:
+    """The drive-sizing flags (shared with ``quadsim optimize``)."""
+    parser.add_argument("--catalogue", type=Path, help="drive catalogue (models/drives.toml)")
+    parser.add_argument(
+        "--safety-factor",
+        type=float,
+        default=DEFAULT_SAFETY_FACTOR,
+        help=f"factor on torque, [1, 10] ({DEFAULT_SAFETY_FACTOR:g})",
+    )
+    parser.add_argument(
+        "--speed-factor",
+        type=float,
+        default=DEFAULT_SPEED_FACTOR,
+        help=f"factor on speed, [1, 10] ({DEFAULT_SPEED_FACTOR:g})",
+    )
+
+
+def study_from_args(args: argparse.Namespace) -> SweepSpec:
+    """The study the flags (or the --spec file) describe.
+
+    Raises:
+      ConfigError: --spec with --param or a study flag, nothing to sweep, a bad value.
+    """
+    if args.spec:
+        if args.param:
+            raise ConfigError("give --spec or --param, not both")
+        given = [f for f in _STUDY_FLAGS if getattr(args, f, None) is not None]
+        if given:
+            raise ConfigError(f"--{given[0]}: the --spec file sets it; edit the file instead")
+        return load_spec(args.spec)
+    if not args.param:
+        raise ConfigError(
+            "nothing to sweep: give --param PATH=LOW:HIGH[:COUNT] (e.g. leg.thigh_length="
+            "0.18:0.24:4; aliases: " + ", ".join(ALIASES) + ") or --spec FILE"
+        )
+    fields: dict[str, object] = {
+        k: getattr(args, k) for k in ("duration", "gait", "seed") if getattr(args, k) is not None
+    }
+    if args.params is not None:
+        fields["params"] = str(args.params)
+    if args.control is not None:
+        fields["control"] = args.control
+    if getattr(args, "lhs", None) is not None:
+        fields.update(method="lhs", samples=args.lhs)
+    base = from_mapping(SweepOptions, fields)
+    sweep = SweepSpec(
+        axes=tuple(parse_axis(p) for p in args.param),
+        fixed=tuple(parse_set(s) for s in args.set or []),
+        **vars(base),
+    )
+    check_spec(sweep)
+    return sweep
+
+
+def check_run_flags(args: argparse.Namespace) -> None:
+    """Reject bad run flags before anything runs."""
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError(f"--workers = {args.workers}; valid: integer >= 1")
+    if args.workers is not None and args.scheduler:
+        raise ConfigError("--workers is for local processes; a --scheduler has its workers")
+    if args.resume and args.overwrite:
+        raise ConfigError("give --resume or --overwrite, not both")
+    for flag in ("safety_factor", "speed_factor"):
+        value = getattr(args, flag, 1.0)
+        if not (math.isfinite(value) and 1.0 <= value <= 10.0):
+            raise ConfigError(f"--{flag.replace('_', '-')} = {value}; valid range [1, 10]")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -31,52 +159,52 @@ def main(argv: list[str] | None = None) -> int:
     parser = ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument(
-        "--param",
-        action="append",
-        default=[],
-        help=f"name=low:high[:count]; names: {', '.join(AXES)}",
-    )
-    parser.add_argument("--spec", type=Path, help="sweep TOML instead of --param")
-    parser.add_argument("--lhs", type=int, help="Latin hypercube with this many variants")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--duration", type=float, default=6.0, help="per variant [s] (6)")
-    parser.add_argument("--gait", default="trot")
-    parser.add_argument("--params", type=Path, help="robot parameter file")
-    parser.add_argument("--workers", type=int, help="processes (default: one per core)")
-    parser.add_argument("--out", type=Path, default=Path("runs/sweep"))
-    parser.add_argument("--quiet", action="store_true")
+    add_study_arguments(parser)
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder (runs/sweep)")
+    add_sizing_arguments(parser)
+    parser.add_argument("--no-size", action="store_true", help="skip the drive sizing")
+    parser.add_argument("--plot", action="store_true", help="also pareto.png ([plot] extra)")
 
     def job(args: argparse.Namespace) -> int:
-        if args.spec and args.param:
-            raise ConfigError("give --spec or --param, not both")
-        if args.spec:
-            sweep = load_spec(args.spec)
-        else:
-            if not args.param:
-                raise ConfigError(
-                    f"nothing to sweep: give --param name=low:high[:count] "
-                    f"(names: {', '.join(AXES)}) or --spec FILE"
-                )
-            fields = {
-                "duration": args.duration,
-                "gait": args.gait,
-                "seed": args.seed,
-                "params": str(args.params or ""),
-            }
-            if args.lhs is not None:
-                fields.update(method="lhs", samples=args.lhs)
-            base = from_mapping(SweepOptions, fields)
-            sweep = SweepSpec(axes=tuple(parse_axis(p) for p in args.param), **vars(base))
-        if args.workers is not None and args.workers < 1:
-            raise ConfigError(f"--workers = {args.workers}; valid: integer >= 1")
-        rows = run_sweep(sweep, args.workers, progress=not args.quiet)
-        jpath, cpath = write_results(rows, args.out)
+        sweep = study_from_args(args)
+        check_run_flags(args)
+        n = len(variants(sweep))
+
+        def announce(done: int, todo: int) -> None:
+            if args.resume:
+                print(f"resuming: {done} row(s) in {args.out}, {todo} variant(s) to run")
+
+        # Lost variants raise SweepIncompleteError: exit 1 with the rows so far on disk.
+        with make_backend(args.scheduler, args.workers, n) as backend:
+            if not args.quiet:
+                print(f"{n} variants on {backend.describe()}")
+            rows = run_sweep(
+                sweep,
+                progress=not args.quiet,
+                out=args.out,
+                resume=args.resume,
+                overwrite=args.overwrite,
+                reusable=args.out == DEFAULT_OUT,
+                backend=backend,
+                on_start=announce,
+            )
         failed = [r for r in rows if r["status"] != "ok"]
-        print(f"{len(rows)} variants, {len(rows) - len(failed)} ok, {len(failed)} failed")
-        for r in failed:
+        walking = sum(bool(r.get("walks")) for r in rows)
+        warned = sum(bool(r.get("warnings")) for r in rows)
+        print(
+            f"{len(rows)} variants, {len(rows) - len(failed)} ok ({walking} walking, "
+            f"{warned} with warnings), {len(failed)} failed"
+        )
+        for r in failed[:20]:
             print(f"  variant {r['id']} {r['values']}: {r['error']}")
-        print(f"wrote {jpath}\nwrote {cpath}")
+        if len(failed) > 20:
+            print(f"  ... and {len(failed) - 20} more (results.csv)")
+        print(f"wrote {args.out / 'results.json'}\nwrote {args.out / 'results.csv'}")
+        if not args.no_size and len(failed) < len(rows):
+            designs = size_study(rows, args.catalogue, args.safety_factor, args.speed_factor)
+            print(format_pareto(designs))
+            for path in write_pareto(designs, args.out, plot=args.plot).values():
+                print(f"wrote {path}")
         return 0
 
     return run_main(parser, argv, job)

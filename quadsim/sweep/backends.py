@@ -1,0 +1,325 @@
+"""Where variants run: local processes (default) or a Dask cluster.
+
+A backend runs ``fn(*args)`` for a list of keyed jobs and yields ``(key, outcome)`` as each
+finishes, in completion order; the caller orders the rows by id, so every backend gives the
+same table. ``outcome`` is the result, or a :class:`Lost` when the infrastructure (not the
+variant) failed: a worker process died too often, the scheduler went away.
+
+* :class:`LocalBackend`: one process per worker (:class:`concurrent.futures.ProcessPoolExecutor`;
+  simulation and model compilation hold the GIL in parts, so threads would not scale); one
+  worker runs in this process. A worker process that dies (killed, out of memory) breaks the
+  pool: a new pool is made and the variants it held are run again, at most
+  :data:`MAX_ATTEMPTS` times each.
+* :class:`DaskBackend`: futures on a ``distributed`` cluster, ``tcp://HOST:PORT`` of a running
+  scheduler or ``local:N`` for a :class:`distributed.LocalCluster` of N single-threaded
+  worker processes on 127.0.0.1. The scheduler reschedules the variants of a worker that dies
+  (its ``distributed.scheduler.allowed-failures``, 3 by default, bounds how often).
+
+Both keep only a window of jobs in flight (twice the worker slots), so a study of 100 000
+variants is not one 100 000-task graph, a killed sweep has little in flight to lose, and a
+dying Dask worker raises the suspicion of few tasks.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+from collections.abc import Callable, Hashable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from typing import Any
+
+from quadsim.errors import ConfigError
+
+MAX_ATTEMPTS = 3
+"""Times a local variant is started when the worker process running it dies [-]."""
+
+Job = tuple[Hashable, tuple[Any, ...]]
+"""(key, args) of one call of the backend's function."""
+
+
+@dataclass(frozen=True)
+class Lost:
+    """A job the infrastructure could not finish (the variant itself did not fail)."""
+
+    reason: str
+    """What went wrong, e.g. 'worker process died 3 times'."""
+    suspect: bool = False
+    """True when the job itself is the likely cause (its worker died every time it ran it):
+    the sweep then records it as a failed row instead of leaving it for a resume."""
+
+
+class Backend:
+    """Runs keyed jobs somewhere; use as a context manager (it owns its workers)."""
+
+    name = "backend"
+
+    @property
+    def slots(self) -> int:
+        """Jobs that run at once [-]."""
+        raise NotImplementedError
+
+    def describe(self) -> str:
+        """One line for the report: where and how many."""
+        return f"{self.name}: {self.slots} worker(s)"
+
+    def map_unordered(self, fn: Callable[..., Any], jobs: Sequence[Job]) -> Iterator[tuple]:
+        """Yield ``(key, fn(*args) or Lost)`` for every job, as they finish."""
+        raise NotImplementedError
+
+    def close(self) -> None:
+        """Stop the workers this backend started."""
+
+    def __enter__(self) -> Backend:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class LocalBackend(Backend):
+    """Worker processes on this machine (one worker: this process)."""
+
+    name = "local"
+
+    def __init__(self, workers: int) -> None:
+        """Start nothing yet; the pool is made on the first job.
+
+        Args:
+          workers: Processes [-], >= 1.
+        """
+        if not isinstance(workers, int) or workers < 1:
+            raise ConfigError(f"workers = {workers!r}; valid: integer >= 1")
+        self.workers = workers
+        self._pool: ProcessPoolExecutor | None = None
+
+    @property
+    def slots(self) -> int:
+        """Processes [-]."""
+        return self.workers
+
+    def describe(self) -> str:
+        """E.g. ``local: 2 processes``."""
+        if self.workers == 1:
+            return "local: 1 worker (this process)"
+        return f"local: {self.workers} processes"
+
+    def map_unordered(self, fn: Callable[..., Any], jobs: Sequence[Job]) -> Iterator[tuple]:
+        """Yield ``(key, result or Lost)`` as jobs finish."""
+        if self.workers == 1:
+            for key, args in jobs:
+                yield key, fn(*args)
+            return
+        queue = list(reversed(jobs))  # pop() from the end takes them in order
+        attempts: dict[Hashable, int] = {}
+        running: dict[Any, Job] = {}
+        while queue or running:
+            pool = self._get_pool()
+            while queue and len(running) < 2 * self.workers:
+                job = queue.pop()
+                attempts[job[0]] = attempts.get(job[0], 0) + 1
+                running[pool.submit(fn, *job[1])] = job
+            done, _ = wait(running, return_when=FIRST_COMPLETED)
+            broken = False
+            for f in done:
+                job = running.pop(f)
+                try:
+                    yield job[0], f.result()
+                except BrokenProcessPool:
+                    broken = True
+                    if attempts[job[0]] >= MAX_ATTEMPTS:
+                        yield (
+                            job[0],
+                            Lost(f"worker process died {MAX_ATTEMPTS} times", suspect=True),
+                        )
+                    else:
+                        queue.append(job)
+            if broken:
+                # Every future of a broken pool fails: take the rest back and start anew.
+                for f, job in list(running.items()):
+                    if f.done() and not f.exception():
+                        yield job[0], f.result()
+                    else:
+                        queue.append(job)
+                running.clear()
+                self._pool.shutdown(wait=False, cancel_futures=True)
+                self._pool = None
+
+    def _get_pool(self) -> ProcessPoolExecutor:
+        if self._pool is None:
+            self._pool = ProcessPoolExecutor(max_workers=self.workers)
+        return self._pool
+
+    def close(self) -> None:
+        """Shut the pool down, cancelling what has not started."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+
+def worker_fingerprint() -> dict[str, str]:
+    """What must agree between the client and a worker: versions and shared model files."""
+    import mujoco
+
+    from quadsim.contact import DEFAULT_MATERIALS_PATH
+    from quadsim.sweep.variant import quadsim_version
+
+    return {
+        "quadsim": quadsim_version(),
+        "mujoco": mujoco.__version__,
+        "models/materials.toml": hashlib.sha256(DEFAULT_MATERIALS_PATH.read_bytes()).hexdigest(),
+    }
+
+
+class DaskBackend(Backend):
+    """Futures on a Dask ``distributed`` cluster."""
+
+    name = "dask"
+
+    def __init__(self, scheduler: str, *, wait_timeout: float = 60.0) -> None:
+        """Connect to a scheduler, or start a LocalCluster for ``local:N``.
+
+        Args:
+          scheduler: ``tcp://HOST:PORT`` (or any address ``distributed.Client`` takes), or
+            ``local:N`` for N single-threaded worker processes on 127.0.0.1.
+          wait_timeout: How long to wait for a first worker [s].
+
+        Raises:
+          ConfigError: ``distributed`` not installed (the ``cluster`` extra), a malformed
+            ``local:N``, no scheduler at the address, no worker within ``wait_timeout``, or
+            a worker whose quadsim, MuJoCo or models/materials.toml differ from this
+            machine's.
+        """
+        try:
+            import distributed
+        except ImportError:
+            raise ConfigError(
+                f"--scheduler {scheduler}: Dask is not installed; pip install -e '.[cluster]'"
+            ) from None
+        self.scheduler = scheduler
+        self._cluster = None
+        if scheduler.startswith("local:"):
+            try:
+                n = int(scheduler.split(":", 1)[1])
+            except ValueError:
+                n = 0
+            if n < 1:
+                raise ConfigError(f"--scheduler {scheduler!r}: expected local:N with N >= 1")
+            # Single-threaded worker processes: a variant holds the GIL in parts.
+            self._cluster = distributed.LocalCluster(
+                n_workers=n,
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                dashboard_address=None,
+                # The scheduler's HTTP routes (health, metrics) on a free loopback port, not 8787.
+                scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+                silence_logs=logging.ERROR,
+            )
+            address: Any = self._cluster
+        else:
+            address = scheduler
+        try:
+            self.client = distributed.Client(address, timeout="30s", set_as_default=False)
+        except (OSError, TimeoutError) as exc:
+            self.close()
+            raise ConfigError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
+        try:
+            self.client.wait_for_workers(1, timeout=wait_timeout)
+        except TimeoutError:
+            self.close()
+            raise ConfigError(
+                f"--scheduler {scheduler}: no worker joined within {wait_timeout:g} s"
+            ) from None
+        self._check_workers()
+
+    def _check_workers(self) -> None:
+        mine = worker_fingerprint()
+        theirs = self.client.run(worker_fingerprint)
+        for addr, fp in sorted(theirs.items()):
+            diff = sorted(k for k in mine if fp.get(k) != mine[k])
+            if diff:
+                self.close()
+                raise ConfigError(
+                    f"worker {addr}: {', '.join(f'{k} {fp.get(k)} != {mine[k]}' for k in diff)} "
+                    "(every worker needs this machine's quadsim, MuJoCo and models/; "
+                    "docs/sweeps.md)"
+                )
+
+    @property
+    def slots(self) -> int:
+        """Worker threads of the cluster now [-] (at least 1)."""
+        return max(1, sum(self.client.nthreads().values()))
+
+    def describe(self) -> str:
+        """E.g. ``dask local:2: 2 workers, 2 threads``."""
+        n = self.client.nthreads()
+        return f"dask {self.scheduler}: {len(n)} workers, {sum(n.values())} threads"
+
+    def map_unordered(self, fn: Callable[..., Any], jobs: Sequence[Job]) -> Iterator[tuple]:
+        """Yield ``(key, result or Lost)`` as the cluster finishes jobs."""
+        import distributed
+
+        queue = list(reversed(jobs))
+        running: dict[str, Hashable] = {}
+        ac = distributed.as_completed(loop=self.client.loop)
+        tag = hashlib.sha256(repr(os.getpid()).encode() + os.urandom(8)).hexdigest()[:8]
+
+        def top_up() -> None:
+            while queue and len(running) < 2 * self.slots:
+                key, args = queue.pop()
+                # A unique key per submission: a resubmitted study never reuses a stale result.
+                dkey = f"quadsim-{tag}-{key}"
+                f = self.client.submit(fn, *args, key=dkey, pure=False)
+                running[f.key] = key
+                ac.add(f)
+
+        top_up()
+        for f in ac:
+            key = running.pop(f.key)
+            if f.status == "finished":
+                yield key, f.result()
+            else:
+                try:
+                    exc = f.exception()
+                except Exception as err:  # a cancelled future raises instead of returning
+                    exc = err
+                killed = isinstance(exc, distributed.KilledWorker)
+                yield key, Lost(f"{type(exc).__name__}: {exc}", suspect=killed)
+            f.release()
+            top_up()
+
+    def close(self) -> None:
+        """Disconnect; stop the LocalCluster this backend started."""
+        client = getattr(self, "client", None)
+        if client is not None:
+            client.close()
+            self.client = None
+        if self._cluster is not None:
+            self._cluster.close()
+            self._cluster = None
+
+
+def make_backend(scheduler: str | None, workers: int | None, jobs: int) -> Backend:
+    """The backend the command line asks for.
+
+    Args:
+      scheduler: None for local processes, else a Dask address or ``local:N``.
+      workers: Local processes (default: one per core, at most one per job); with a
+        scheduler it must be None (the cluster has its workers).
+      jobs: Variants to run, to cap the default worker count.
+
+    Raises:
+      ConfigError: Both given, or a bad count.
+    """
+    if scheduler:
+        if workers is not None:
+            raise ConfigError("--workers is for local processes; a --scheduler has its workers")
+        return DaskBackend(scheduler)
+    if workers is None:
+        workers = max(1, min(jobs, os.cpu_count() or 1))
+    if workers < 1:
+        raise ConfigError(f"workers = {workers}; valid: integer >= 1")
+    return LocalBackend(workers)
