@@ -139,3 +139,23 @@ def test_a_dead_local_worker_breaks_no_study(tmp_path):
         got = dict(backend.map_unordered(_die_once, jobs))
     assert {k: v for k, v in got.items() if k != 5} == {0: 0, 1: 10, 2: 20, 3: 30, 4: 40}
     assert isinstance(got[5], Lost) and got[5].suspect  # 3 deaths: a failed row, not a resume
+
+
+def _poison_first(key):
+    """Key 0 kills its worker every time while the others are still running beside it."""
+    import time
+
+    if key == 0:
+        time.sleep(0.05)
+        os._exit(1)
+    time.sleep(0.2)
+    return key * 10
+
+
+def test_a_worker_killer_takes_no_innocent_job_down(tmp_path):
+    """The jobs running beside a worker killer fail with it: they must run again and pass."""
+    jobs = [(k, (k,)) for k in range(6)]
+    with LocalBackend(2) as backend:
+        got = dict(backend.map_unordered(_poison_first, jobs))
+    assert isinstance(got[0], Lost) and got[0].suspect
+    assert {k: v for k, v in got.items() if k != 0} == {k: 10 * k for k in range(1, 6)}

@@ -113,36 +113,46 @@ class LocalBackend(Backend):
                 yield key, fn(*args)
             return
         queue = list(reversed(jobs))  # pop() from the end takes them in order
+        # A broken pool fails every future it held and does not say which job killed its
+        # worker: those jobs are suspects and run again one at a time. Only a job that breaks
+        # the pool while running alone is counted against itself, so a variant that kills its
+        # worker never takes an innocent one down with it.
+        suspects: list[Job] = []
         attempts: dict[Hashable, int] = {}
-        running: dict[Any, Job] = {}
-        while queue or running:
+        running: dict[Any, tuple[Job, bool]] = {}
+        while queue or suspects or running:
             pool = self._get_pool()
-            while queue and len(running) < 2 * self.workers:
-                job = queue.pop()
-                attempts[job[0]] = attempts.get(job[0], 0) + 1
-                running[pool.submit(fn, *job[1])] = job
+            if suspects:
+                if not running:
+                    job = suspects.pop()
+                    running[pool.submit(fn, *job[1])] = (job, True)
+            else:
+                while queue and len(running) < 2 * self.workers:
+                    job = queue.pop()
+                    running[pool.submit(fn, *job[1])] = (job, False)
             done, _ = wait(running, return_when=FIRST_COMPLETED)
             broken = False
             for f in done:
-                job = running.pop(f)
+                job, alone = running.pop(f)
                 try:
                     yield job[0], f.result()
                 except BrokenProcessPool:
                     broken = True
+                    if not alone:
+                        suspects.append(job)
+                        continue
+                    attempts[job[0]] = attempts.get(job[0], 0) + 1
                     if attempts[job[0]] >= MAX_ATTEMPTS:
-                        yield (
-                            job[0],
-                            Lost(f"worker process died {MAX_ATTEMPTS} times", suspect=True),
-                        )
+                        lost = Lost(f"worker process died {MAX_ATTEMPTS} times", suspect=True)
+                        yield job[0], lost
                     else:
-                        queue.append(job)
+                        suspects.append(job)
             if broken:
-                # Every future of a broken pool fails: take the rest back and start anew.
-                for f, job in list(running.items()):
+                for f, (job, _) in list(running.items()):
                     if f.done() and not f.exception():
                         yield job[0], f.result()
                     else:
-                        queue.append(job)
+                        suspects.append(job)
                 running.clear()
                 self._pool.shutdown(wait=False, cancel_futures=True)
                 self._pool = None
