@@ -83,7 +83,7 @@ def test_resume_refuses_another_spec_and_a_used_folder_needs_a_flag(tmp_path, wh
     with pytest.raises(ConfigError, match="--resume runs only the missing"):
         sweep.run_sweep(SPEC, progress=False, out=out, backend=Flaky())
     (out / "rows.jsonl").write_text('{"id": 99}\n')
-    with pytest.raises(ConfigError, match=r"id 99 is not an integer in \[0, 6\)"):
+    with pytest.raises(ConfigError, match=r"id 99 is beyond this study.s 6 variants; valid ids \[0, 6\)"):
         sweep.run_sweep(SPEC, progress=False, out=out, resume=True, backend=Flaky())
 
 
@@ -159,3 +159,18 @@ def test_a_worker_killer_takes_no_innocent_job_down(tmp_path):
         got = dict(backend.map_unordered(_poison_first, jobs))
     assert isinstance(got[0], Lost) and got[0].suspect
     assert {k: v for k, v in got.items() if k != 0} == {k: 10 * k for k in range(1, 6)}
+
+
+def test_overwrite_replaces_a_bigger_study(tmp_path):
+    """Old rows are thrown away unread: their ids need not fit the new study."""
+    from quadsim.sweep.store import RowStore
+
+    big = RowStore(tmp_path, "sweep", {"n": 10}, "a" * 8, variants=10)
+    for k in range(10):
+        big.append({"id": k, "status": "ok"})
+    big.close()
+    with pytest.raises(ConfigError, match="holds 10 row"):
+        RowStore(tmp_path, "sweep", {"n": 4}, "b" * 8, variants=4)
+    small = RowStore(tmp_path, "sweep", {"n": 4}, "b" * 8, variants=4, overwrite=True)
+    assert small.rows == {}
+    small.close()

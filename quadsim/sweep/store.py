@@ -83,16 +83,19 @@ class RowStore:
         self._file: TextIO | None = None
         self.dir.mkdir(parents=True, exist_ok=True)
         spec_path, rows_path = self.dir / SPEC_FILE, self.dir / ROWS_FILE
-        existing = self._read_rows(rows_path) if rows_path.exists() else {}
+        # Only a resume reads the old rows (and checks their ids against this study): an
+        # overwrite throws them away, whatever study they were.
+        held = rows_path.exists() and any(x.strip() for x in rows_path.read_text().splitlines())
         if resume and spec_path.exists():
             self._check_same(spec_path)
-            self.rows = existing
-        elif existing and not resume and not (overwrite or reusable):
+            self.rows = self._read_rows(rows_path) if rows_path.exists() else {}
+        elif held and not resume and not (overwrite or reusable):
+            count = sum(1 for x in rows_path.read_text().splitlines() if x.strip())
             raise ConfigError(
-                f"{self.dir} holds {len(existing)} row(s) of a study: --resume runs only the "
+                f"{self.dir} holds {count} row(s) of a study: --resume runs only the "
                 "missing variants of that study, --overwrite starts again"
             )
-        elif existing and resume:
+        elif held and resume:
             raise ConfigError(f"{rows_path}: no {SPEC_FILE} beside it; cannot check the spec")
         if not self.rows:
             for name in _STALE:
@@ -143,10 +146,13 @@ class RowStore:
                     continue
                 raise ConfigError(f"{path}: line {n} is not JSON; the file is damaged") from None
             rid = row.get("id") if isinstance(row, dict) else None
-            ok_id = isinstance(rid, int) and rid >= 0
-            if not ok_id or (self.variants is not None and rid >= self.variants):
-                top = "" if self.variants is None else f" in [0, {self.variants})"
-                raise ConfigError(f"{path}: line {n}: id {rid!r} is not an integer{top}")
+            if not (isinstance(rid, int) and rid >= 0):
+                raise ConfigError(f"{path}: line {n}: id {rid!r} is not an integer >= 0")
+            if self.variants is not None and rid >= self.variants:
+                raise ConfigError(
+                    f"{path}: line {n}: id {rid} is beyond this study's {self.variants} "
+                    f"variants; valid ids [0, {self.variants})"
+                )
             rows[rid] = row
         return rows
 
