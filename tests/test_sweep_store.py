@@ -83,7 +83,9 @@ def test_resume_refuses_another_spec_and_a_used_folder_needs_a_flag(tmp_path, wh
     with pytest.raises(ConfigError, match="--resume runs only the missing"):
         sweep.run_sweep(SPEC, progress=False, out=out, backend=Flaky())
     (out / "rows.jsonl").write_text('{"id": 99}\n')
-    with pytest.raises(ConfigError, match=r"id 99 is beyond this study.s 6 variants; valid ids \[0, 6\)"):
+    with pytest.raises(
+        ConfigError, match=r"id 99 is beyond this study.s 6 variants; valid ids \[0, 6\)"
+    ):
         sweep.run_sweep(SPEC, progress=False, out=out, resume=True, backend=Flaky())
 
 
