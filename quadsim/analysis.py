@@ -207,7 +207,8 @@ def summary(rec: Record, mass: float, terrain: Terrain | None = None) -> dict:
     """The figures ``summary.json`` holds (see scripts/run_trot.py).
 
     On a ``terrain`` the tilt warning reads the trunk's pitch relative to the ground's slope
-    over the trunk's length, and the clearance is taken above the ground under the trunk.
+    over the hips' fore-aft spacing, and the clearance is taken above the ground under the
+    trunk.
     """
     steady = steady_window(rec)
     w = steady if steady is not None else gait_window(rec)

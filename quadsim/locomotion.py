@@ -156,9 +156,6 @@ def run_gait(
         )
     rec.meta.update({"control_mode": mode, "gain_scale": gain_scale})
     rec.meta["terrain"] = terrain.spec.name if terrain is not None else "flat"
-    if uneven and len(rec):
-        under = terrain.height(rec.trunk_pos[:, 0], rec.trunk_pos[:, 1])
-        rec.meta["min_trunk_clearance_m"] = float((rec.trunk_pos[:, 2] - under).min())
     if plan is not None:
         steady = plan.steady
         rec.meta["phases"] = [list(p) for p in plan.phases]

@@ -602,6 +602,24 @@ class McapLog:
         return self.rename(ok)
 
 
+def read_metadata(path: str | Path) -> dict[str, str]:
+    """The run's ``quadsim`` Metadata record (gait, control mode, terrain, ...), as strings.
+
+    Read from the start of the file, so a killed run's ``.partial`` file has it too; empty if
+    the file holds none.
+    """
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+
+    with Path(path).open("rb") as f:
+        for record in StreamReader(f, emit_chunks=True).records:
+            if isinstance(record, Metadata) and record.name == "quadsim":
+                return dict(record.metadata)
+            if isinstance(record, Chunk):  # written after the metadata: there is none
+                break
+    return {}
+
+
 def read_mcap(path: str | Path, recover: bool = False) -> dict[str, Any]:
     """Read a quadsim MCAP back into arrays (world-frame trunk, MuJoCo's quaternion order).
 

@@ -127,8 +127,9 @@ def load_mission(path: str | Path) -> Mission:
       ConfigError: Unknown key, wrong type or value out of range, naming the field.
     """
     path = shipped_file(path, MISSIONS_DIR, "mission")
+    table = read_toml(path)  # its errors name the file already
     try:
-        mission = from_mapping(Mission, read_toml(path))
+        mission = from_mapping(Mission, table)
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}") from None
     if not mission.segments:

@@ -67,8 +67,9 @@ class Progress:
         else:
             elapsed = time.perf_counter() - self.start
             while self._next_tenth <= 10 and done >= self.total * self._next_tenth / 10 - 1e-12:
-                # Before the delay the tenths pass unprinted; the end is always printed.
-                if elapsed >= self.delay or self._next_tenth == 10:
+                # Before the delay the tenths pass unprinted: a short job prints nothing, as
+                # the terminal's bar (tqdm's delay) shows nothing.
+                if elapsed >= self.delay:
                     print(
                         f"{self.desc}: {10 * self._next_tenth:3d}% ({done:g} of "
                         f"{self.total:g} {self.unit}, {elapsed:.1f} s elapsed)",

@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
+import mujoco
 import numpy as np
 
 from quadsim import mcap_log
@@ -112,34 +111,9 @@ def record_from_mcap(path: Path) -> tuple[Record, bool]:
     return rec, bool(data["complete"])
 
 
-def replay(path: str | Path, save: str | Path | None = None) -> tuple[Path, str]:
-    """Open a recording in the viewer, or convert it to ``save`` (.rrd with the blueprint).
+def scene_of(path: Path) -> mujoco.MjModel:
+    """The scene a run's MCAP was recorded in: the committed robot on its terrain (metadata)."""
+    from quadsim.terrain import Terrain, spec_from_metadata
 
-    Returns:
-      (file opened or written, a one-line status for people).
-    """
-    src = find_recording(path)
-    save = Path(save) if save is not None else None
-    check_paths(src, save)
-    note = ""
-    if src.suffix == ".rrd" and save is None:
-        subprocess.Popen([sys.executable, "-m", "rerun", str(src)])
-        return src, f"opened {src} in the Rerun viewer" + (
-            " (INCOMPLETE run: the simulation failed)" if is_incomplete(src) else ""
-        )
-    from quadsim import rerun_log
-
-    if src.suffix == ".rrd":
-        out = Path(save)
-        out.write_bytes(src.read_bytes())
-        return out, f"copied {src} to {out}"
-    rec, complete = record_from_mcap(src)
-    if not complete or is_incomplete(src):
-        note = (
-            f" (INCOMPLETE recording: {len(rec)} samples up to t = {rec.time[-1]:.3f} s "
-            "were recovered)"
-        )
-    model = load_scene()
-    out = Path(save) if save is not None else src.with_suffix(".replay.rrd")
-    rerun_log.write_rrd(out, rec, model, spawn=save is None)
-    return out, f"wrote {out} from {src}{note}"
+    spec = spec_from_metadata(mcap_log.read_metadata(path))
+    return load_scene(terrain=Terrain(spec) if spec is not None else None)

@@ -42,6 +42,7 @@ OUR_FILES = (
     "{name}.INCOMPLETE.rrd",
     "{name}.rrd.partial",
     "summary.json.partial",
+    "{name}.replay.rrd",  # replay.py's recording rebuilt from this run's MCAP
     "drives.json",  # written by size_drives.py from this run: stale once the run is replaced
     "drives.csv",
     # plot_results.py's figures of this run

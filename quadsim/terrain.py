@@ -20,7 +20,9 @@ Kinds (x forward from the start, the robot starting at x = 0 facing +x):
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -36,6 +38,8 @@ KINDS = ("flat", "slope", "stairs", "heightfield")
 """Terrain kinds."""
 _THICK = 0.5
 """Thickness of the terrain's boxes below their top [m]."""
+_FLAT = 50.0
+"""Length of the flat top after an up slope, and of the platform behind a down slope [m]."""
 EDGE_MARGIN = 0.03
 """Least distance from a foot's rim to a stair's edge at a foothold [m]."""
 _FADE = 0.5
@@ -47,13 +51,14 @@ class TerrainSpec:
     """A terrain file."""
 
     name: str = "flat"
-    """Name, for summary.json and the logs."""
+    """Name, for summary.json and the logs (a file without one: its file name)."""
     kind: str = field(default="flat", metadata=spec(choices=KINDS))
     """What the ground is (module docstring)."""
     material: str = ""
     """Material of the terrain (models/materials.toml); empty: the scene's ground material."""
-    run_in: float = field(default=2.0, metadata=spec(0.0, 100.0))
-    """Flat ground before the feature [m]."""
+    run_in: float = field(default=2.0, metadata=spec(0.5, 100.0))
+    """Flat ground before the feature [m]: the robot starts at x = 0 on flat ground, its front
+    feet 0.25 m ahead of the trunk, so at least 0.5 m."""
     angle: float = field(default=0.0, metadata=spec(-0.6, 0.6))
     """Slope angle [rad] (10 deg = 0.174533); negative goes down."""
     length: float = field(default=6.0, metadata=spec(0.0, 100.0, lo_open=True))
@@ -85,8 +90,9 @@ def load_terrain(path: str | Path) -> TerrainSpec:
       ConfigError: Unknown key, wrong type or value out of range, naming the field.
     """
     path = shipped_file(path, TERRAINS_DIR, "terrain")
+    table = read_toml(path)  # its errors name the file already
     try:
-        spec_ = from_mapping(TerrainSpec, read_toml(path))
+        spec_ = from_mapping(TerrainSpec, {"name": path.stem, **table})
         if spec_.material:
             try:
                 load_materials().material(spec_.material)
@@ -95,6 +101,27 @@ def load_terrain(path: str | Path) -> TerrainSpec:
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}") from None
     return spec_
+
+
+def spec_from_metadata(meta: Mapping[str, str]) -> TerrainSpec | None:
+    """The terrain a run's MCAP metadata names (``terrain.<field>`` strings), None if flat.
+
+    Raises:
+      ConfigError: A field that does not read as its type, naming it.
+    """
+    if meta.get("terrain", "flat") == "flat" or "terrain.kind" not in meta:
+        return None
+    table: dict[str, object] = {}
+    for f in dataclasses.fields(TerrainSpec):
+        key = f"terrain.{f.name}"
+        if key not in meta:
+            continue
+        text = meta[key]
+        try:
+            table[f.name] = {"float": float, "int": int}.get(str(f.type), str)(text)
+        except ValueError:
+            raise ConfigError(f"MCAP metadata {key} = {text!r} is not a {f.type}") from None
+    return from_mapping(TerrainSpec, table, prefix="terrain")
 
 
 class Terrain:
@@ -148,12 +175,15 @@ class Terrain:
             return np.zeros(np.broadcast(x, y).shape)
         if s.kind == "slope":
             along = np.clip(x - s.run_in, 0.0, s.length)
-            return self.base + along * math.tan(s.angle) + 0.0 * y
+            z = self.base + along * math.tan(s.angle) + 0.0 * y
+            # Beyond the flat top (up) or behind the platform (down) the ground drops back to
+            # the floor, as the boxes do.
+            return np.where((x <= s.run_in + s.length + _FLAT) & (x >= -_FLAT), z, 0.0)
         if s.kind == "stairs":
             k = np.floor((x - s.run_in) / s.run) + 1
             top = np.clip(k, 0, s.steps) * s.rise
             end = s.run_in + s.steps * s.run + s.landing  # the landing's far edge drops
-            return np.where(x < end, top, 0.0) + 0.0 * y
+            return np.where(x <= end, top, 0.0) + 0.0 * y
         return self._field_height(x, y)
 
     def _field_height(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -231,11 +261,6 @@ class Terrain:
         """Unit ground normal at (x, y), shape (3,) (see :meth:`normals`)."""
         return self.normals(x, y, d)[0]
 
-    def pitch(self, x: float, half_span: float) -> float:
-        """The ground's slope angle along x over a span centred on x [rad] (up positive)."""
-        rise = float(self.height(x + half_span, 0.0) - self.height(x - half_span, 0.0))
-        return math.atan2(rise, 2 * half_span)
-
     # -- the scene -------------------------------------------------------------------------
 
     def add_to(self, spec: mujoco.MjSpec, friction, solref, solimp) -> None:
@@ -266,11 +291,11 @@ class Terrain:
                 (length / 2, half_w, _THICK), a)  # fmt: skip
             end_z = self.base + s.length * math.tan(a)
             if a > 0:
-                box("terrain_top", (s.run_in + s.length + 25.0, 0.0, end_z - _THICK),
-                    (25.0, half_w, _THICK))  # fmt: skip
+                box("terrain_top", (s.run_in + s.length + _FLAT / 2, 0.0, end_z - _THICK),
+                    (_FLAT / 2, half_w, _THICK))  # fmt: skip
             else:
-                box("terrain_platform", (s.run_in / 2 - 10.0, 0.0, top - _THICK),
-                    (s.run_in / 2 + 10.0, half_w, _THICK))  # fmt: skip
+                box("terrain_platform", ((s.run_in - _FLAT) / 2, 0.0, top - _THICK),
+                    ((s.run_in + _FLAT) / 2, half_w, _THICK))  # fmt: skip
         elif s.kind == "stairs":
             for k in range(s.steps):
                 x0 = s.run_in + k * s.run

@@ -29,9 +29,9 @@ def test_a_short_job_shows_nothing_on_a_log():
     out = io.StringIO()
     p = Progress(10.0, unit="s", desc="x", delay=60.0, stream=out)
     p.update(5.0)
+    p.update(10.0)
+    p.close()
     assert out.getvalue() == ""
-    p.update(10.0)  # the end is always reported
-    assert out.getvalue().count("\n") == 1
 
 
 def test_a_terminal_gets_a_bar_whose_eta_is_never_negative():

@@ -11,7 +11,7 @@ import pytest
 from mcap.reader import make_reader
 
 from quadsim import gait as G
-from quadsim import locomotion, runner, terrain
+from quadsim import locomotion, mcap_log, runner, terrain
 from quadsim.control import loop
 from quadsim.control.interface import Controller
 from quadsim.control.model_controller import stand_pose
@@ -55,9 +55,14 @@ def test_shipped_terrains_are_the_issues():
     r = specs["rough"]
     assert (r.kind, r.amplitude) == ("heightfield", 0.02)
     field = terrain.Terrain(r)._field
-    # +-2 cm around its mean (lifted onto the floor).
-    assert field.max() - field.mean() == pytest.approx(0.02, rel=0.35)
-    assert field.min() >= 0.0
+    assert field.min() >= 0.0  # lifted onto the floor
+    # +-2 cm about its mean: away from the faded edges the field spans 2 to 4 cm, and it
+    # scales with the amplitude.
+    fade = int(round(0.5 / r.cell))
+    inner = field[fade:-fade, fade:-fade]
+    assert 0.02 <= inner.max() - inner.min() <= 0.04
+    double = terrain.Terrain(dataclasses.replace(r, amplitude=0.04))._field
+    np.testing.assert_allclose(double, 2 * field, atol=1e-12)
 
 
 def test_height_is_the_simulated_ground(built):
@@ -80,7 +85,7 @@ def test_terrain_takes_its_material_from_the_table():
         locomotion.scene(None, "model", True, terrain=rubber)
 
 
-def test_slope_normal_and_pitch():
+def test_slope_normal():
     t = terrain.Terrain(terrain.load_terrain("slope_up"))
     n = t.normal(3.0, 0.0)
     assert np.degrees(np.arccos(n[2])) == pytest.approx(10.0, abs=0.01)
@@ -113,6 +118,7 @@ def test_stair_footholds_stay_off_the_edges():
         ("rise", 0.0, "rise"),
         ("bumps", 3, "bumps"),
         ("material", "unobtainium", "material.*structural_steel"),
+        ("run_in", 0.2, r"run_in.*\[0.5, 100"),
     ],
 )
 def test_bad_terrain_file_names_the_field(tmp_path, key, value, match):
@@ -120,6 +126,21 @@ def test_bad_terrain_file_names_the_field(tmp_path, key, value, match):
     path.write_text(f'name = "bad"\n{key} = {json.dumps(value)}\n')
     with pytest.raises(ConfigError, match=match):
         terrain.load_terrain(path)
+
+
+def test_a_terrain_file_is_named_after_itself_by_default(tmp_path):
+    path = tmp_path / "my_steps.toml"
+    path.write_text('kind = "stairs"\n')
+    assert terrain.load_terrain(path).name == "my_steps"
+
+
+def test_the_ground_drops_where_the_boxes_end():
+    """No edge the controller and the fall check do not know about."""
+    for name in ("slope_up", "slope_down", "stairs"):
+        t = terrain.Terrain(terrain.load_terrain(name))
+        model = locomotion.scene(None, "model", True, terrain=t)
+        xy = np.column_stack([np.linspace(-60.0, 70.0, 2601), np.zeros(2601)])
+        assert np.abs(_ray_heights(model, xy) - t.height(xy[:, 0], xy[:, 1])).max() < 1e-6
 
 
 def test_unknown_terrain_lists_the_shipped_ones():
@@ -168,8 +189,8 @@ def crossings(tmp_path_factory):
     """Each uneven terrain crossed by run_trot.py's runner: {name: RunResult}."""
     gait = G.load_gait("trot").with_overrides(speed=SPEED)
     out = {}
-    for name, duration in (("slope_up", 12.0), ("slope_down", 12.0), ("stairs", 15.0),
-                           ("rough", 12.0)):  # fmt: skip
+    for name, duration in (("flat", 12.0), ("slope_up", 12.0), ("slope_down", 12.0),
+                           ("stairs", 15.0), ("rough", 12.0)):  # fmt: skip
         folder = tmp_path_factory.mktemp(name)
         out[name] = runner.run(
             gait, duration, folder, progress=False, write_rerun=name == "stairs",
@@ -224,11 +245,9 @@ def test_climbs_all_five_stairs_within_15_s(crossings):
     assert s["warnings"] == []
 
 
-def test_stairs_load_the_knees_more_than_flat_ground(crossings, trot_record):
+def test_stairs_load_the_knees_more_than_flat_ground(crossings):
     """Climbing bends the knees further under the same weight (docs/terrain.md)."""
-    from quadsim import analysis
-
-    flat = analysis.summary(trot_record, 25.4)["joints"]
+    flat = crossings["flat"].summary["joints"]  # the same trot at the same speed
     stairs = crossings["stairs"].summary["joints"]
     knees = [f"{leg}_knee" for leg in LEGS]
     assert max(stairs[k]["rms_Nm"] for k in knees) > max(flat[k]["rms_Nm"] for k in knees)
@@ -244,6 +263,15 @@ def test_the_logs_carry_the_terrain(crossings):
     with open(result.paths["mcap"], "rb") as f:
         (record,) = [m for m in make_reader(f).iter_metadata() if m.name == "quadsim"]
     meta = record.metadata
+    # A recording rebuilt from the MCAP stands on the same terrain.
+    from quadsim.commands.replay import rebuild
+
+    rebuilt = result.paths["mcap"].parent / "rebuilt.rrd"
+    rebuild(result.paths["mcap"], rebuilt)
+    store = RrdReader(rebuilt).stream().collect()
+    assert {f"/world/terrain/terrain_step{k}" for k in range(5)} <= {
+        str(p) for p in store.schema().entity_paths()
+    }
     assert meta["terrain"] == "stairs" and meta["terrain.rise"] == "0.06"
 
 
@@ -268,4 +296,6 @@ def test_the_default_flat_terrain_runs_in_servo_mode(load_script, tmp_path):
     assert run_trot.main(argv) == 0
     s = json.loads((out / "summary.json").read_text())
     assert s["terrain"] == "flat" and s["control_mode"] == "servo"
-    assert s["min_trunk_clearance_m"] == pytest.approx(min(0.5, s["min_trunk_height_m"]), abs=0.1)
+    # On the floor the clearance is the trunk's least height over the whole run.
+    lowest = mcap_log.read_mcap(out / "trot.mcap")["trunk_position"][:, 2].min()
+    assert s["min_trunk_clearance_m"] == pytest.approx(lowest, abs=1e-12)

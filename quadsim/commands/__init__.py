@@ -38,7 +38,8 @@ def main(argv: list[str] | None = None) -> int:
     """Dispatch ``quadsim SUBCOMMAND ARGS`` to the subcommand's ``main(ARGS)``."""
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ("-h", "--help"):
-        print(usage())
+        # Asked for, the help is the output; a bare ``quadsim`` is a usage error.
+        print(usage(), file=sys.stdout if argv else sys.stderr)
         return 0 if argv else EXIT_USAGE
     name, rest = argv[0], argv[1:]
     if name not in SUBCOMMANDS:

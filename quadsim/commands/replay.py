@@ -111,7 +111,7 @@ def find_mcap(folder: Path) -> Path | None:
 def rebuild(src: Path, out: Path) -> str:
     """Write ``out`` (.rrd, with the blueprint) from the MCAP file ``src``; a status line."""
     from quadsim import rerun_log
-    from quadsim.model import load_scene
+    from quadsim.replay import scene_of
 
     rec, complete = record_from_mcap(src)
     note = ""
@@ -124,7 +124,7 @@ def rebuild(src: Path, out: Path) -> str:
     # run's own .rrd (which has setpoints) the two stay apart.
     digest = hashlib.sha256(src.read_bytes()).hexdigest()
     rid = rerun_log.recording_id({"rebuilt_from": src.name, "mcap_sha256": digest}, src.parent)
-    rerun_log.write_rrd(out, rec, load_scene(), recording_id=rid, setpoints=False)
+    rerun_log.write_rrd(out, rec, scene_of(src), recording_id=rid, setpoints=False)
     return f"rebuilt {out} from {src}{note}; the MCAP holds no setpoints, so q_ref is not shown"
 
 
