@@ -139,7 +139,8 @@ def test_the_ground_drops_where_the_boxes_end():
     for name in ("slope_up", "slope_down", "stairs"):
         t = terrain.Terrain(terrain.load_terrain(name))
         model = locomotion.scene(None, "model", True, terrain=t)
-        xy = np.column_stack([np.linspace(-60.0, 70.0, 2601), np.zeros(2601)])
+        # Off the exact edges (where a ray may graze either side of a box's face).
+        xy = np.column_stack([np.linspace(-60.0, 70.0, 2601) + 0.0123, np.zeros(2601)])
         assert np.abs(_ray_heights(model, xy) - t.height(xy[:, 0], xy[:, 1])).max() < 1e-6
 
 
