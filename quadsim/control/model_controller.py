@@ -395,23 +395,7 @@ class ModelController(Controller):
         f = self.qp.solve_prepared()
         # Swing: the planned path with its end moved to the current foothold, Cartesian PD,
         # eq. 9 feed-forward.
-        kernels.footholds(
-            pos,
-            math.atan2(rot[1, 0], rot[0, 0]),
-            self.v_avg,
-            v_cmd,
-            t,
-            self.t_lo,
-            self.flight,
-            self.stance_half,
-            self.neutral,
-            self.gains.foothold_k,
-            cfg.foothold_max,
-            self.foot_radius,
-            self.footholds,
-        )
-        if self.terrain is not None:
-            self._on_ground(self.footholds, self.edge_side)
+        self._footholds(pos, math.atan2(rot[1, 0], rot[0, 0]), v_cmd, t, self.footholds)
         np.subtract(self.footholds, self.p1, out=self.shift)
         if self.terrain is None:
             self.shift[:, 2] = 0.0
@@ -434,6 +418,31 @@ class ModelController(Controller):
             self.foot_ref,
         )
         return self.tau
+
+    def _footholds(
+        self, pos: np.ndarray, yaw: float, v_cmd: float, t: float, out: np.ndarray
+    ) -> None:
+        """Every leg's foothold for a flight ending at its planned touchdown, into ``out``.
+
+        On a terrain the footholds are put on the ground (:meth:`_on_ground`).
+        """
+        kernels.footholds(
+            pos,
+            yaw,
+            self.v_avg,
+            v_cmd,
+            t,
+            self.t_lo,
+            self.flight,
+            self.stance_half,
+            self.neutral,
+            self.gains.foothold_k,
+            self.config.foothold_max,
+            self.foot_radius,
+            out,
+        )
+        if self.terrain is not None:
+            self._on_ground(out, self.edge_side)
 
     # -- the terrain ----------------------------------------------------------------------
 
@@ -532,24 +541,10 @@ class ModelController(Controller):
         rz = _yaw_rotation(yaw)
         v_cmd_w = rz @ np.array([v_cmd, 0.0, 0.0])
         footholds = np.empty((4, 3))
-        kernels.footholds(
-            pos,
-            yaw,
-            self.v_avg,
-            v_cmd,
-            t,
-            self.t_lo,
-            self.flight,
-            self.stance_half,
-            self.neutral,
-            self.gains.foothold_k,
-            cfg.foothold_max,
-            self.foot_radius,
-            footholds,
-        )
         if self.terrain is not None:
-            self.edge_side[legs] = 0.0
-            self._on_ground(footholds, self.edge_side)
+            self.edge_side[legs] = 0.0  # a new flight chooses its side of an edge afresh
+        self._footholds(pos, yaw, v_cmd, t, footholds)
+        if self.terrain is not None:
             # The trunk as the plan expects it is pitched with the ground.
             rz = rz @ self.r_des
         n = swing.FEEDFORWARD_SAMPLES
