@@ -6,9 +6,10 @@ import json
 
 import optuna
 import pytest
+from _flaky import Flaky
 
 from quadsim import sweep
-from quadsim.sweep.backends import LocalBackend, Lost
+from quadsim.sweep.backends import LocalBackend
 from quadsim.sweep.optimize import OptimizeOptions, optimize
 
 SPACE = sweep.SweepSpec(
@@ -19,17 +20,6 @@ SPACE = sweep.SweepSpec(
 OPTIONS = OptimizeOptions(trials=6, batch=3, startup=3)
 ARGS = ["--param", "leg.hip_x=0.2:0.3", "--param", "payload_mass=4:12", "--duration", "3.5"]
 ARGS += ["--seed", "7", "--trials", "6", "--batch", "3", "--startup", "3", "--quiet"]
-
-
-class Flaky(LocalBackend):
-    def __init__(self, lose=()):
-        super().__init__(1)
-        self.lose, self.started = set(lose), []
-
-    def map_unordered(self, fn, jobs):
-        for key, args in jobs:
-            self.started.append(key)
-            yield key, Lost("worker lost") if key in self.lose else fn(*args)
 
 
 @pytest.fixture(scope="module")

@@ -10,6 +10,7 @@ import sys
 import time
 
 import pytest
+from _flaky import Flaky
 
 from quadsim import sweep
 from quadsim.errors import ConfigError
@@ -20,19 +21,6 @@ SPEC = sweep.SweepSpec(
     axes=(sweep.Axis("speed", 0.3, 0.5, 3), sweep.Axis("payload_mass", 4.0, 8.0, 2)),
     duration=1.5,
 )
-
-
-class Flaky(LocalBackend):
-    """One process; the infrastructure 'loses' the given ids, and every started id is noted."""
-
-    def __init__(self, lose=()):
-        super().__init__(1)
-        self.lose, self.started = set(lose), []
-
-    def map_unordered(self, fn, jobs):
-        for key, args in jobs:
-            self.started.append(key)
-            yield key, Lost("connection to the scheduler closed") if key in self.lose else fn(*args)
 
 
 @pytest.fixture(scope="module")

@@ -21,8 +21,8 @@ import argparse
 from pathlib import Path
 
 from quadsim.cli import ArgumentParser, run_main
+from quadsim.commands.sizing import add_sizing_arguments
 from quadsim.commands.sweep import (
-    add_sizing_arguments,
     add_study_arguments,
     check_run_flags,
     study_from_args,

@@ -29,24 +29,27 @@ from quadsim.drives import (
 from quadsim.errors import ConfigError
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("source", type=Path, help="run directory, its summary.json, or a sweep JSON")
-    p.add_argument(
+def add_sizing_arguments(parser: argparse.ArgumentParser) -> None:
+    """The drive-sizing flags (shared with ``quadsim sweep`` and ``quadsim optimize``)."""
+    parser.add_argument("--catalogue", type=Path, help="drive catalogue (models/drives.toml)")
+    parser.add_argument(
         "--safety-factor",
         type=float,
         default=DEFAULT_SAFETY_FACTOR,
         help=f"factor on torque, [1, 10] ({DEFAULT_SAFETY_FACTOR:g})",
     )
-    p.add_argument(
+    parser.add_argument(
         "--speed-factor",
         type=float,
         default=DEFAULT_SPEED_FACTOR,
         help=f"factor on speed, [1, 10] ({DEFAULT_SPEED_FACTOR:g})",
     )
-    p.add_argument(
-        "--catalogue", type=Path, default=None, help="drive catalogue (models/drives.toml)"
-    )
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("source", type=Path, help="run directory, its summary.json, or a sweep JSON")
+    add_sizing_arguments(p)
     p.add_argument(
         "--out",
         type=Path,

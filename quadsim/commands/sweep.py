@@ -22,8 +22,8 @@ import math
 from pathlib import Path
 
 from quadsim.cli import ArgumentParser, run_main
+from quadsim.commands.sizing import add_sizing_arguments
 from quadsim.config import from_mapping
-from quadsim.drives import DEFAULT_SAFETY_FACTOR, DEFAULT_SPEED_FACTOR
 from quadsim.errors import ConfigError
 from quadsim.sweep import (
     ALIASES,
@@ -84,23 +84,6 @@ def add_study_arguments(parser: argparse.ArgumentParser, *, lhs: bool = True) ->
     parser.add_argument("--resume", action="store_true", help="run only what OUT is missing")
     parser.add_argument("--overwrite", action="store_true", help="start again in a used OUT")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
-
-
-def add_sizing_arguments(parser: argparse.ArgumentParser) -> None:
-    """The drive-sizing flags (shared with ``quadsim optimize``)."""
-    parser.add_argument("--catalogue", type=Path, help="drive catalogue (models/drives.toml)")
-    parser.add_argument(
-        "--safety-factor",
-        type=float,
-        default=DEFAULT_SAFETY_FACTOR,
-        help=f"factor on torque, [1, 10] ({DEFAULT_SAFETY_FACTOR:g})",
-    )
-    parser.add_argument(
-        "--speed-factor",
-        type=float,
-        default=DEFAULT_SPEED_FACTOR,
-        help=f"factor on speed, [1, 10] ({DEFAULT_SPEED_FACTOR:g})",
-    )
 
 
 def study_from_args(args: argparse.Namespace) -> SweepSpec:
