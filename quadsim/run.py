@@ -117,9 +117,10 @@ class Logs:
     """Show progress on a terminal."""
     process: bool | None = None
     """Write the logs in a process of their own (quadsim.log_process); False: in the
-    stepping process (the same files). None: a process for the model mode, whose stepping
-    holds the GIL; the servo mode steps in a thread that releases it, and its logs in the
-    same process measured 21% faster (docs/performance.md)."""
+    stepping process (the same files). None: a process only for the model mode on a terrain,
+    whose Python loop holds the GIL; the compiled loop of the flat ground
+    (quadsim.control.compiled) and the servo mode's rollout thread release it, and their logs
+    on a thread of the same process measured faster (docs/performance.md)."""
 
 
 @dataclass(frozen=True)

@@ -292,8 +292,12 @@ def run(spec: RunSpec, on_chunk: Callable[[sim.Record], None] | None = None) -> 
         urdf=_description(model, robot, out_dir) if logs_spec.mcap else "",
         inputs=_inputs(prep),
     )
-    # The writers encode on the other core (quadsim.log_process): mj_step holds the GIL.
-    process = logs_spec.process if logs_spec.process is not None else prep.mode == "model"
+    # The writers encode on the other core (quadsim.log_process) where the Python control
+    # loop holds the GIL: the model mode on a terrain (quadsim.control.compiled.supports).
+    python_loop = (
+        prep.mode == "model" and prep.terrain is not None and prep.terrain.spec.kind != "flat"
+    )
+    process = logs_spec.process if logs_spec.process is not None else python_loop
     if (logs_spec.mcap or logs_spec.rerun) and process and log_process.available():
         logs: _Logs | log_process.LogProcess = log_process.LogProcess(make_logs)
     else:

@@ -18,7 +18,7 @@ from quadsim.control.command import SpeedCommand
 from quadsim.control.config import ControlGains
 from quadsim.control.interface import Controller
 from quadsim.control.model_controller import ModelController, stand_pose
-from quadsim.errors import ConfigError
+from quadsim.errors import ConfigError, SimulationError
 from quadsim.kinematics import LegGeometry, inverse_kinematics
 from quadsim.params import GRAVITY, JOINTS, LEGS
 
@@ -331,26 +331,75 @@ def test_controller_reads_its_robot(torque_scene):
     assert np.all(np.linalg.eigvalsh(c.inertia) > 0)
 
 
-def test_qp_failures_are_counted_in_the_summary_and_warned(monkeypatch, torque_scene, params):
-    """Issue #22 item 9: a failed stance-force QP reuses the last forces, and says so."""
-    from quadsim.control import balance
+@pytest.mark.parametrize("loop", ["compiled", "python"])
+def test_qp_failures_are_counted_in_the_summary_and_warned(
+    monkeypatch, torque_scene, params, loop: str
+) -> None:
+    """Issue #22 item 9: a failed stance-force QP reuses the last forces, and says so.
 
-    real = balance.daqp.solve
+    Every 200th solve reports failure: through DAQP's C entry point in the compiled loop
+    (quadsim.control.compiled), through its Python wrapper in the Python loop.
+    """
+    import ctypes
+
+    from quadsim.control import balance, compiled
+
     calls = {"n": 0}
+    if loop == "compiled":
+        real_c = compiled.DAQP_QUADPROG
 
-    def flaky(*args):
-        calls["n"] += 1
-        x, fval, flag, info = real(*args)
-        return (x, fval, -1, info) if calls["n"] % 200 == 0 else (x, fval, flag, info)
+        @ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p)
+        def flaky_c(result, problem, settings):
+            real_c(result, problem, settings)
+            calls["n"] += 1
+            if calls["n"] % 200 == 0:
+                ctypes.c_int.from_address(result + 4 * compiled.QP_EXITFLAG).value = -1
 
-    monkeypatch.setattr(balance.daqp, "solve", flaky)
+        monkeypatch.setattr(compiled, "DAQP_QUADPROG", flaky_c)
+    else:
+        real = balance.daqp.solve
+
+        def flaky(*args):
+            calls["n"] += 1
+            x, fval, flag, info = real(*args)
+            return (x, fval, -1, info) if calls["n"] % 200 == 0 else (x, fval, flag, info)
+
+        monkeypatch.setattr(balance.daqp, "solve", flaky)
+        monkeypatch.setattr(compiled, "supports", lambda controller: False)
     rec = locomotion.run_gait(torque_scene, G.load_gait("trot"), 3.0, params)
     s = analysis.summary(rec, params.mass.total)
+    assert calls["n"] == 250 + 1500  # every tick of the settling and the run solved once
     assert s["qp_failures"] == calls["n"] // 200 > 0
     first = rec.meta["first_qp_failure_s"]
     # The 200th tick at 500 Hz, counted from the settling's start (t = -settle_s).
     assert first == pytest.approx(199 / 500 - rec.meta["settle_s"], abs=1e-9)
     assert any("stance-force QP failed on" in w for w in s["warnings"])
+
+
+def test_too_many_qp_failures_end_the_compiled_run_with_the_solvers_message(
+    monkeypatch, torque_scene, params
+) -> None:
+    """More than balance.MAX_FAILURES failed solves stop the run where they happened."""
+    import ctypes
+
+    from quadsim.control import balance, compiled
+
+    real_c = compiled.DAQP_QUADPROG
+    calls = {"n": 0}
+
+    @ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p)
+    def failing(result, problem, settings):
+        real_c(result, problem, settings)
+        calls["n"] += 1
+        if calls["n"] > 400:  # from t = 0.3 s on
+            ctypes.c_int.from_address(result + 4 * compiled.QP_EXITFLAG).value = -3
+
+    monkeypatch.setattr(compiled, "DAQP_QUADPROG", failing)
+    with pytest.raises(SimulationError, match=r"failed 51 times \(DAQP exit flag -3\)") as err:
+        locomotion.run_gait(torque_scene, G.load_gait("trot"), 3.0, params)
+    # The 451st solve is the run's tick 200 (t = 0.4 s) after the 250 of the settling.
+    assert err.value.time_s == pytest.approx((450 - 250) / 500, abs=1e-9)
+    assert balance.MAX_FAILURES == 50
 
 
 @pytest.mark.parametrize("robot", ["paper", "go1", "anymal_c"])

@@ -33,6 +33,16 @@ REGULARISATION = 1e-4
 """alpha: keeps the Hessian positive definite and picks the least-force solution [-]."""
 SMOOTHING = 1e-3
 """beta: penalises the change from the previous tick's forces [-]."""
+MAX_FAILURES = 50
+"""Failed solves a run tolerates (the previous forces kept) before it stops [-]."""
+
+
+def too_many_failures(failures: int, exitflag: int) -> SimulationError:
+    """The error that ends a run whose stance QP failed more than :data:`MAX_FAILURES` times."""
+    return SimulationError(
+        f"the stance-force QP failed {failures} times (DAQP exit flag {exitflag}): the feet "
+        "in contact cannot hold the trunk"
+    )
 
 
 class ForceQP:
@@ -126,11 +136,8 @@ class ForceQP:
         )
         if exitflag < 1:
             self.failures += 1
-            if self.failures > 50:
-                raise SimulationError(
-                    f"the stance-force QP failed {self.failures} times (DAQP exit flag "
-                    f"{exitflag}): the feet in contact cannot hold the trunk"
-                )
+            if self.failures > MAX_FAILURES:
+                raise too_many_failures(self.failures, exitflag)
             return self.f
         self.f[:] = x
         return self.f

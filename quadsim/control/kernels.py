@@ -595,6 +595,43 @@ def tick_back(
         compensate(tau, qvel, dof, damping, friction, friction_speed, limit)
 
 
+@njit(cache=True)
+def sway(
+    phase: np.ndarray,
+    mid_swing: float,
+    period: float,
+    amplitude: float,
+    signs: np.ndarray,
+    rot: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """The body sway's offset, velocity and acceleration (rows of ``out``), world frame.
+
+    Leg i contributes -sway * (fore-aft sign, side sign) * w(phase), w = (1 + cos 2 pi
+    (phase - mid-swing)) / 2, with its analytic derivatives (docs/control.md).
+    """
+    omega = 2 * math.pi / period
+    sx0 = sx1 = sx2 = sy0 = sy1 = sy2 = 0.0
+    for i in range(4):
+        angle = 2 * math.pi * (phase[i] - mid_swing)
+        c = math.cos(angle)
+        w = 0.5 * (1 + c)
+        dw = -0.5 * omega * math.sin(angle)
+        ddw = -0.5 * omega**2 * c
+        sx0 += signs[i, 0] * w
+        sx1 += signs[i, 0] * dw
+        sx2 += signs[i, 0] * ddw
+        sy0 += signs[i, 1] * w
+        sy1 += signs[i, 1] * dw
+        sy2 += signs[i, 1] * ddw
+    yaw = math.atan2(rot[1, 0], rot[0, 0])
+    c, s = math.cos(yaw), math.sin(yaw)
+    for row, sx, sy in ((0, sx0, sy0), (1, sx1, sy1), (2, sx2, sy2)):
+        x = -amplitude * sx
+        y = -amplitude * sy
+        out[row, 0], out[row, 1] = c * x - s * y, s * x + c * y
+
+
 # --- The paper's eq. 9 for one leg, compiled ---------------------------------------------------
 
 

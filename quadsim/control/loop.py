@@ -17,11 +17,15 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+import queue
+import sys
+import threading
 from collections.abc import Callable
 
 import mujoco
 import numpy as np
 
+from quadsim.control import compiled
 from quadsim.control.interface import Controller
 from quadsim.control.swing import reachable
 from quadsim.errors import ConfigError, ReachError, SimulationError
@@ -91,6 +95,7 @@ def _settle(
     sub: int,
     settle: float,
     command: Callable[[np.ndarray], np.ndarray] | None = None,
+    fast: compiled.CompiledLoop | None = None,
 ) -> None:
     """Step the standing robot from t = -settle to t = 0 (see :data:`SETTLE_TIME`).
 
@@ -99,7 +104,9 @@ def _settle(
     """
     n = settle_steps(model, settle, sub)
     dt = float(model.opt.timestep)
-    for k in range(n):
+    if fast is not None:
+        fast.advance(0, n, t_offset=-n, record=False)
+    for k in range(n if fast is None else 0):
         if k % sub == 0:
             mujoco.mj_step1(model, data)
             tau = controller.compute((k - n) * dt, data)
@@ -211,7 +218,6 @@ def run(
     command = None
     if drives:
         command = lambda tau: driver(tau, data.act)  # noqa: E731
-    _settle(model, data, controller, act, sub, settle, command)
     # The divergence check reads rows (trunk pos, quat, joints) built from the sensors.
     checked = dataclasses.replace(layout, joint_qpos=np.arange(7, 19), joint_dof=np.arange(6, 18))
     trunk = scene_layout(model).base
@@ -232,106 +238,141 @@ def run(
         tick_temp = np.full((ntick, 12), np.nan)
         hot, thermal = driver.hot, driver.thermal
         act_all = data.act
+    fast = None
+    if compiled.supports(controller):
+        # The whole chunk in one compiled call (quadsim.control.compiled): the same numbers.
+        tick_qref[:] = np.nan
+        tick_qdref[:] = np.nan
+        buffers = {"sens": sens, "stance": tick_stance, "phase": tick_phase, "foot": tick_foot}
+        if drives:
+            buffers |= {"cmd": tick_cmd, "temp": tick_temp}
+        else:
+            buffers |= {"cmd": np.zeros((1, 12)), "temp": np.zeros((1, 12))}
+        fast = compiled.CompiledLoop(
+            model, data, controller, act, sub, buffers, driver if drives else None,
+            None if push_tick is None else (push_tick, push_force),
+        )  # fmt: skip
+    _settle(model, data, controller, act, sub, settle, command, fast)
     geoms = leg_geometries(model)
     filled = 0
     # The loop's names bound once: each attribute lookup costs a tick ~0.05-0.3 us.
     step, step1, step2 = mujoco.mj_step, mujoco.mj_step1, mujoco.mj_step2
     ctrl, sensordata, qacc = data.ctrl, data.sensordata, data.qacc  # views of data's buffers
-    for start in range(0, nstep, per_chunk):
-        stop = min(nstep, start + per_chunk)
-        for w in data.warning:
-            w.number = 0
-        failure: SimulationError | None = None
-        k = start
-        tick = 0
-        try:
-            while k < stop:
-                step1(model, data)
-                if drives:
-                    ctrl[act] = driver(controller.compute(k * dt, data), act_all)
-                    tick_cmd[tick] = driver.command
-                    if hot:
-                        tick_temp[tick, thermal] = driver.temperature
-                else:
-                    ctrl[act] = controller.compute(k * dt, data)
-                if push_tick is not None:
-                    if k // sub == push_tick:
-                        data.xfrc_applied[trunk, 0:3] = push_force
-                    elif k // sub == push_tick + 1:
-                        data.xfrc_applied[trunk, 0:3] = 0.0
-                step2(model, data)
-                row = k - start
-                sens[row] = sensordata
-                tick_stance[tick] = controller.stance
-                tick_phase[tick] = controller.phase
-                tick_qref[tick] = controller.q_ref if controller.q_ref is not None else np.nan
-                tick_qdref[tick] = controller.qd_ref if controller.qd_ref is not None else np.nan
-                tick_foot[tick] = controller.foot_ref if controller.foot_ref is not None else np.nan
-                k += 1
-                more = min(sub - 1, stop - k)
-                for _ in range(more):
-                    step(model, data)
-                    row += 1
-                    sens[row] = sensordata
-                k += more
-                tick += 1
-                # One reduction: a non-finite sum means a non-finite (or exploding) qacc.
-                if not math.isfinite(qacc.sum()):
-                    break
-        except (SimulationError, ReachError) as exc:
-            # The controller gave up (its QP failed), or the robot left the legs' reach (a
-            # swing plan from a fallen trunk): the run failed there, not its input.
-            failure = SimulationError(
-                f"the controller failed at t = {k * dt:.4f} s: {exc}", time_s=k * dt
-            )
-        n = k - start
-        s = sens[:n]
-        qpos_like = np.concatenate(
-            [s[:, layout.trunk_pos], s[:, layout.trunk_quat], s[:, layout.pos]], axis=1
-        )
-        qvel_like = np.concatenate(
-            [s[:, layout.trunk_linvel], s[:, layout.trunk_angvel], s[:, layout.vel]], axis=1
-        )
-        warned = [
-            (mujoco.mjtWarning(i).name, w.number) for i, w in enumerate(data.warning) if w.number
-        ]
-        if failure is None:
+    # The compiled loop releases the GIL: the chunks' consumer (the logs) runs on a thread of
+    # its own beside it, as the servo mode's rollout thread lets it (docs/performance.md).
+    handoff = _Handoff(on_chunk) if fast is not None and on_chunk is not None else None
+    emit = on_chunk if handoff is None else handoff
+    try:
+        for start in range(0, nstep, per_chunk):
+            stop = min(nstep, start + per_chunk)
+            for w in data.warning:
+                w.number = 0
+            failure: SimulationError | None = None
+            k = start
+            tick = 0
             try:
-                floor = min_height
-                if terrain is not None and check_fall:
-                    floor = min_height + terrain.height(qpos_like[:, 0], qpos_like[:, 1])
-                check_chunk(warned, qpos_like, qvel_like, time[start : start + n], checked, floor)
-                if n < stop - start or not np.isfinite(data.qacc).all():
-                    raise SimulationError(
-                        f"simulation diverged at t = {k * dt:.4f} s: non-finite accelerations",
-                        time_s=k * dt,
+                if fast is not None:
+                    k, tick, _ = fast.advance(start, stop)
+                while fast is None and k < stop:
+                    step1(model, data)
+                    if drives:
+                        ctrl[act] = driver(controller.compute(k * dt, data), act_all)
+                        tick_cmd[tick] = driver.command
+                        if hot:
+                            tick_temp[tick, thermal] = driver.temperature
+                    else:
+                        ctrl[act] = controller.compute(k * dt, data)
+                    if push_tick is not None:
+                        if k // sub == push_tick:
+                            data.xfrc_applied[trunk, 0:3] = push_force
+                        elif k // sub == push_tick + 1:
+                            data.xfrc_applied[trunk, 0:3] = 0.0
+                    step2(model, data)
+                    row = k - start
+                    sens[row] = sensordata
+                    tick_stance[tick] = controller.stance
+                    tick_phase[tick] = controller.phase
+                    tick_qref[tick] = controller.q_ref if controller.q_ref is not None else np.nan
+                    tick_qdref[tick] = (
+                        controller.qd_ref if controller.qd_ref is not None else np.nan
                     )
-            except SimulationError as exc:
-                failure = exc
-        if failure is not None and drives:
-            failure = _with_drive_limits(failure, tick_cmd[:tick], driver.u_max)
-        steps = np.arange(start, start + n)
-        rows = steps[steps % record_every == 0]
-        if failure is not None and failure.time_s is not None:
-            rows = rows[time[rows] < failure.time_s - 0.5 * dt]
-            rows = rows[np.isfinite(sens[rows - start]).all(axis=1)]
-        k0, k1 = filled, filled + rows.size
-        store_sensors(out, k0, sens[rows - start], layout)
-        ticks = (rows - start) // sub
-        out["stance"][k0:k1] = tick_stance[ticks]
-        out["phase"][k0:k1] = tick_phase[ticks]
-        q_ref, qd_ref = tick_qref[ticks], tick_qdref[ticks]
-        if np.isnan(q_ref).all() and k1 > k0 and np.isfinite(tick_foot[ticks]).all():
-            q_ref, qd_ref = _joint_references(
-                gait, geoms, tick_foot[ticks], out, slice(k0, k1), dt * record_every
+                    tick_foot[tick] = (
+                        controller.foot_ref if controller.foot_ref is not None else np.nan
+                    )
+                    k += 1
+                    more = min(sub - 1, stop - k)
+                    for _ in range(more):
+                        step(model, data)
+                        row += 1
+                        sens[row] = sensordata
+                    k += more
+                    tick += 1
+                    # One reduction: a non-finite sum means a non-finite (or exploding) qacc.
+                    if not math.isfinite(qacc.sum()):
+                        break
+            except (SimulationError, ReachError) as exc:
+                if fast is not None:
+                    k, tick = fast.k, fast.tick
+                # The controller gave up (its QP failed), or the robot left the legs' reach (a
+                # swing plan from a fallen trunk): the run failed there, not its input.
+                failure = SimulationError(
+                    f"the controller failed at t = {k * dt:.4f} s: {exc}", time_s=k * dt
+                )
+            n = k - start
+            s = sens[:n]
+            qpos_like = np.concatenate(
+                [s[:, layout.trunk_pos], s[:, layout.trunk_quat], s[:, layout.pos]], axis=1
             )
-        out["q_ref"][k0:k1] = np.where(np.isnan(q_ref), out["q"][k0:k1], q_ref)
-        out["qd_ref"][k0:k1] = np.where(np.isnan(qd_ref), out["qd"][k0:k1], qd_ref)
-        if drives:
-            out["motor_cmd"][k0:k1] = tick_cmd[ticks]
-            out["winding_temp"][k0:k1] = tick_temp[ticks]
-        filled = k1
-        emit_chunk(on_chunk, out, slice(k0, k1), dt, gait, failure)
+            qvel_like = np.concatenate(
+                [s[:, layout.trunk_linvel], s[:, layout.trunk_angvel], s[:, layout.vel]], axis=1
+            )
+            warned = [
+                (mujoco.mjtWarning(i).name, w.number)
+                for i, w in enumerate(data.warning)
+                if w.number
+            ]
+            if failure is None:
+                try:
+                    floor = min_height
+                    if terrain is not None and check_fall:
+                        floor = min_height + terrain.height(qpos_like[:, 0], qpos_like[:, 1])
+                    check_chunk(
+                        warned, qpos_like, qvel_like, time[start : start + n], checked, floor
+                    )
+                    if n < stop - start or not np.isfinite(data.qacc).all():
+                        raise SimulationError(
+                            f"simulation diverged at t = {k * dt:.4f} s: non-finite accelerations",
+                            time_s=k * dt,
+                        )
+                except SimulationError as exc:
+                    failure = exc
+            if failure is not None and drives:
+                failure = _with_drive_limits(failure, tick_cmd[:tick], driver.u_max)
+            steps = np.arange(start, start + n)
+            rows = steps[steps % record_every == 0]
+            if failure is not None and failure.time_s is not None:
+                rows = rows[time[rows] < failure.time_s - 0.5 * dt]
+                rows = rows[np.isfinite(sens[rows - start]).all(axis=1)]
+            k0, k1 = filled, filled + rows.size
+            store_sensors(out, k0, sens[rows - start], layout)
+            ticks = (rows - start) // sub
+            out["stance"][k0:k1] = tick_stance[ticks]
+            out["phase"][k0:k1] = tick_phase[ticks]
+            q_ref, qd_ref = tick_qref[ticks], tick_qdref[ticks]
+            if np.isnan(q_ref).all() and k1 > k0 and np.isfinite(tick_foot[ticks]).all():
+                q_ref, qd_ref = _joint_references(
+                    gait, geoms, tick_foot[ticks], out, slice(k0, k1), dt * record_every
+                )
+            out["q_ref"][k0:k1] = np.where(np.isnan(q_ref), out["q"][k0:k1], q_ref)
+            out["qd_ref"][k0:k1] = np.where(np.isnan(qd_ref), out["qd"][k0:k1], qd_ref)
+            if drives:
+                out["motor_cmd"][k0:k1] = tick_cmd[ticks]
+                out["winding_temp"][k0:k1] = tick_temp[ticks]
+            filled = k1
+            emit_chunk(emit, out, slice(k0, k1), dt, gait, failure)
+    finally:
+        if handoff is not None:
+            handoff.close()
     meta = run_meta(model, gait, nstep, record_every) | {
         "control_rate_hz": 1.0 / (sub * dt),
         "settle_s": settle_steps(model, settle, sub) * dt,
@@ -339,6 +380,52 @@ def run(
         "first_qp_failure_s": getattr(controller, "first_qp_failure", None),
     }
     return Record(**out, timestep=dt, gait=gait, meta=meta)
+
+
+class _Handoff:
+    """Calls ``on_chunk`` on a thread of its own, in order, while the loop steps on.
+
+    At most two chunks wait. An error of ``on_chunk`` is raised by the next hand-over or by
+    :meth:`close`; the interpreter's switch interval is lowered while the thread runs, or the
+    loop would wait up to 5 ms for the GIL each time it returns from compiled code.
+    """
+
+    def __init__(self, on_chunk: Callable[[Record], None]) -> None:
+        self._on_chunk = on_chunk
+        self._queue: queue.Queue[Record | None] = queue.Queue(maxsize=2)
+        self._error: BaseException | None = None
+        self._switch = sys.getswitchinterval()
+        sys.setswitchinterval(min(self._switch, 5e-4))
+        self._thread = threading.Thread(target=self._work, name="quadsim-chunks", daemon=True)
+        self._thread.start()
+
+    def _work(self) -> None:
+        while (chunk := self._queue.get()) is not None:
+            if self._error is None:
+                try:
+                    self._on_chunk(chunk)
+                except BaseException as exc:  # handed to the loop's thread
+                    self._error = exc
+
+    def _raise(self) -> None:
+        if self._error is not None:
+            error, self._error = self._error, None
+            raise error
+
+    def __call__(self, chunk: Record) -> None:
+        self._raise()
+        self._queue.put(chunk)
+
+    def close(self) -> None:
+        """Wait for every chunk handed over; raise the consumer's error, if any.
+
+        Within an exception (the run failed) the run's error is the one that propagates.
+        """
+        self._queue.put(None)
+        self._thread.join()
+        sys.setswitchinterval(self._switch)
+        if sys.exc_info()[1] is None:
+            self._raise()
 
 
 def _with_drive_limits(

@@ -480,17 +480,10 @@ class ModelController(Controller):
         Leg i contributes -sway * (fore-aft sign, side sign) * w(phase), w = (1 + cos 2 pi
         (phase - mid-swing)) / 2; the derivatives are analytic, fed forward like the command.
         """
-        omega = 2 * math.pi / self.gait.period
-        angle = 2 * math.pi * (self.phase - self.mid_swing)
-        w = 0.5 * (1 + np.cos(angle))
-        dw = -0.5 * omega * np.sin(angle)
-        ddw = -0.5 * omega**2 * np.cos(angle)
-        yaw = math.atan2(rot[1, 0], rot[0, 0])
-        c, s = math.cos(yaw), math.sin(yaw)
-        for row, k in enumerate((w, dw, ddw)):
-            x = -self.config.sway * float(self.signs[:, 0] @ k)
-            y = -self.config.sway * float(self.signs[:, 1] @ k)
-            self.sway_state[row, 0], self.sway_state[row, 1] = c * x - s * y, s * x + c * y
+        kernels.sway(
+            self.phase, self.mid_swing, self.gait.period, self.config.sway, self.signs,
+            np.ascontiguousarray(rot), self.sway_state,
+        )  # fmt: skip
 
     def _plan(
         self, legs: list[int], t: float, rot: np.ndarray, pos: np.ndarray, v_cmd: float

@@ -1,0 +1,395 @@
+"""The closed loop in machine code: MuJoCo's steps and the model controller's ticks together.
+
+The Python loop of :func:`quadsim.control.loop.run` pays for every tick a dozen Python calls
+(``mj_step1``, the controller's three kernels, DAQP's wrapper, ``mj_step2``, the held steps,
+the copies into the record), 50-60 us a tick against MuJoCo's ~55 us of stepping at 500 Hz
+(issue #21). Here one compiled call runs a whole chunk: MuJoCo's ``mj_step1`` / ``mj_step2`` /
+``mj_step`` and DAQP's ``daqp_quadprog`` are called through their C entry points (ctypes
+function pointers, called from Numba without the interpreter), the tick's kernels are the
+very :mod:`quadsim.control.kernels` the Python tick calls, and the sensors are copied into
+the record's buffers. Python is entered only where the controller needs it: a leg lifting
+off (its swing plan: path, inverse kinematics, eq. 9 tables) returns to Python, which plans
+and resumes the tick.
+
+The arithmetic is the Python tick's, operation for operation, so the records are
+bit-identical to it (tests/test_compiled.py); DAQP is called as its Python wrapper calls it
+(default settings, the same problem), which the tests check on the QPs of a run.
+
+Only the flat ground runs here (a terrain's height and normals are Python objects); a run on
+a terrain, or with another controller, keeps the Python loop.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+from pathlib import Path
+
+import daqp
+import mujoco
+import numpy as np
+from numba import njit
+
+from quadsim.control import kernels
+from quadsim.control.balance import MAX_FAILURES, REGULARISATION, SMOOTHING, too_many_failures
+from quadsim.control.model_controller import (
+    FRICTION_SPEED,
+    TOUCHDOWN_TOLERANCE,
+    ModelController,
+)
+from quadsim.params import GRAVITY
+
+DONE, LIFT, DIVERGED, QP_FAILED = 0, 1, 2, 3
+"""Why :func:`run_ticks` returned: the span is done, a leg lifts off (plan it, then resume),
+the accelerations became non-finite, the stance QP failed more than ``balance.MAX_FAILURES`` times.
+"""
+QP_EXITFLAG = 8
+"""Index of ``DAQPResult.exitflag`` in the result buffer read as int32 (after two pointers
+and two doubles)."""
+
+
+def _c_function(lib: ctypes.CDLL, name: str, nargs: int) -> ctypes._CFuncPtr:
+    fn = getattr(lib, name)
+    fn.argtypes = [ctypes.c_void_p] * nargs
+    fn.restype = None
+    return fn
+
+
+def _mujoco_library() -> ctypes.CDLL:
+    """The libmujoco the bindings loaded (dlopen of the same file returns the same library)."""
+    folder = Path(mujoco.__file__).parent
+    paths = sorted(folder.glob("libmujoco.so*")) + sorted(folder.glob("libmujoco*.dylib"))
+    if not paths:  # pragma: no cover - every wheel ships it beside the bindings
+        raise ImportError(f"libmujoco not found beside {mujoco.__file__}")
+    return ctypes.CDLL(str(paths[0]))
+
+
+_MJ = _mujoco_library()
+MJ_STEP = _c_function(_MJ, "mj_step", 2)
+MJ_STEP1 = _c_function(_MJ, "mj_step1", 2)
+MJ_STEP2 = _c_function(_MJ, "mj_step2", 2)
+DAQP_QUADPROG = _c_function(ctypes.CDLL(daqp.__file__), "daqp_quadprog", 3)
+
+
+class QPCall:
+    """DAQP's ``DAQPProblem`` and ``DAQPResult`` of the stance QP, as DAQP's wrapper fills them.
+
+    The layouts are those of DAQP's include/types.h and include/api.h: the problem holds
+    ``n, m, ms`` (int), then the pointers ``H, f, A, bupper, blower, sense, break_points``,
+    then ``nh, problem_type`` (int); the result the pointers ``x, lam``, ``fval,
+    soft_slack`` (double), then ``exitflag`` (int). The buffers are zeroed and larger than
+    the structs, so fields a later release appends read as 0 (tests/test_compiled.py checks
+    the solutions against ``daqp.solve`` on a run's QPs).
+    """
+
+    def __init__(self, qp: object) -> None:
+        self.qp = qp
+        n = qp.h.shape[0]
+        m = qp.upper.shape[0]
+        self.x = np.zeros(n)
+        self.lam = np.zeros(m)
+        self.problem = np.zeros(32, dtype=np.int64)
+        self.result = np.zeros(32, dtype=np.int64)
+        self.result_i32 = self.result.view(np.int32)
+        self.result[0], self.result[1] = self.x.ctypes.data, self.lam.ctypes.data
+        self.refresh()
+
+    def refresh(self) -> None:
+        """Point the problem at the QP's current arrays (``set_normals`` replaces one)."""
+        qp = self.qp
+        arrays = (qp.h, qp.g, qp.constraints, qp.upper, qp.lower, qp.sense)
+        for a in arrays:
+            if not a.flags.c_contiguous:  # pragma: no cover - ForceQP allocates them so
+                raise ValueError("the stance QP's arrays must be C-contiguous")
+        self._keep = arrays
+        p = self.problem
+        p[:] = 0
+        p32 = p.view(np.int32)
+        p32[0], p32[1] = qp.h.shape[0], qp.upper.shape[0]
+        p32[2] = qp.upper.shape[0] - qp.constraints.shape[0]
+        p[2:8] = [a.ctypes.data for a in arrays]
+
+    @property
+    def addresses(self) -> tuple[int, int]:
+        """(problem, result) addresses for :func:`run_ticks`."""
+        return self.problem.ctypes.data, self.result.ctypes.data
+
+
+@njit(cache=True, nogil=True)
+def run_ticks(
+    step, step1, step2, quadprog, m, d, qp_problem, qp_result,
+    k, stop, start, t_offset, sub, dt, resume, record,
+    cmd_v, cmd_a, stepping_at, z_ref, vz_ref, az_ref, planned,
+    sensordata, qpos, qvel, qacc, xmat, subtree_com, site_xpos, cdof, ctrl, act_state,
+    xfrc, push_tick, push_force,
+    touch_adr, sites, v_avg, v_alpha, pf, touch, state, t_lift, t_lo, t_contact, t_seek, p1,
+    flight, period, ramp, contact_force, tolerance, stance, scale, lifting, start_time,
+    offsets, phase,
+    table, touchdown_speed, ref, trunk, r_des, p_ref, cmd, ctl_dt, pos_limit, sway_state,
+    gains, mass, gravity, inertia, hips, leg_mass, wrench_out, weight, regularisation,
+    smoothing, f, force_min, force_max, qp_a, qp_h, qp_g, upper, lower, sense,
+    sway_amp, mid_swing, signs,
+    stance_half, neutral, foothold_k, foothold_max, foot_radius, footholds_out,
+    shift, jac, kp_s, kd_s, dof, limit, tau, foot_ref, with_compensation, damping, friction,
+    friction_speed, jac_roots, jac_chains, jac_len,
+    actuators, drives, inv_ratio, u_max, hot, thermal, temp_adr, ambient, alpha, base,
+    drive_cmd, drive_temp,
+    sens, tick_stance, tick_phase, tick_foot, tick_cmd, tick_temp, qp_x, qp_flags, qp_status,
+):  # fmt: skip
+    """Step from step ``k`` to ``stop`` with the model controller, a tick every ``sub`` steps.
+
+    Mirrors :meth:`ModelController.compute` and the loop of :func:`quadsim.control.loop.run`
+    (and its settling when ``record`` is False; the time of step k is ``(k + t_offset) dt``).
+    ``resume``: step1 and ``tick_front`` of the tick at ``k`` already ran (a lift-off was
+    planned in Python). ``qp_status`` holds (failures, last exit flag, the first failure's
+    step index, valid once a failure is counted). Returns (the step reached, the tick's index
+    in the span, why: DONE, LIFT, DIVERGED, QP_FAILED, the number of legs lifting off).
+    """
+    while k < stop:
+        tick = (k - start) // sub
+        t = (k + t_offset) * dt
+        if not resume:
+            step1(m, d)
+            cmd[0] = cmd_v[tick]
+            cmd[1] = cmd_a[tick]
+            if planned:
+                stepping = stepping_at[tick]
+                p_ref[2] = z_ref[tick]
+                cmd[2] = vz_ref[tick]
+                cmd[3] = az_ref[tick]
+            else:
+                stepping = t >= start_time
+                cmd[2] = 0.0
+                cmd[3] = 0.0
+            n_lift = kernels.tick_front(
+                t, sensordata, touch_adr, site_xpos, sites, qvel, v_avg, v_alpha, pf, touch,
+                state, t_lift, t_lo, t_contact, t_seek, p1, flight, period, ramp,
+                contact_force, tolerance, stance, scale, lifting, stepping, start_time,
+                offsets, phase,
+            )  # fmt: skip
+            if n_lift > 0:
+                return k, tick, LIFT, n_lift
+        resume = False
+        if sway_amp > 0 and t >= start_time:
+            kernels.sway(
+                phase, mid_swing, period, sway_amp, signs, xmat[trunk].reshape(3, 3), sway_state
+            )
+        kernels.tick_middle(
+            t, table, t_lo, flight, state, t_seek, p1, touchdown_speed, ref, qpos, qvel, xmat,
+            subtree_com, trunk, r_des, p_ref, cmd, ctl_dt, pos_limit, sway_state, gains, mass,
+            gravity, inertia, stance, hips, leg_mass, wrench_out, pf, weight, regularisation,
+            smoothing, f, scale, force_min, force_max, qp_a, qp_h, qp_g, upper, lower, sense,
+        )  # fmt: skip
+        quadprog(qp_result, qp_problem, 0)
+        exitflag = qp_flags[QP_EXITFLAG]
+        if exitflag < 1:
+            # ForceQP.solve_prepared: keep the last forces; too many failures end the run.
+            if qp_status[0] == 0:
+                qp_status[2] = k + t_offset
+            qp_status[0] += 1
+            qp_status[1] = exitflag
+            if qp_status[0] > MAX_FAILURES:
+                return k, tick, QP_FAILED, 0
+        else:
+            for i in range(f.shape[0]):
+                f[i] = qp_x[i]
+        kernels.tick_back(
+            t, True, qpos, xmat, trunk, v_avg, cmd[0], t_lo, flight, stance_half,
+            neutral, foothold_k, foothold_max, foot_radius, footholds_out, p1, True, shift,
+            jac, qvel, pf, ref, kp_s, kd_s, stance, f, dof, limit, tau, foot_ref,
+            with_compensation, damping, friction, friction_speed, cdof, subtree_com,
+            site_xpos, sites, jac_roots, jac_chains, jac_len,
+        )  # fmt: skip
+        if drives:
+            # quadsim.drives.dcmotor.Driver: the current command, clamped, R(T)/R-compensated.
+            for j in range(tau.shape[0]):
+                u = tau[j] * inv_ratio[j]
+                if u < -u_max[j]:
+                    u = -u_max[j]
+                elif u > u_max[j]:
+                    u = u_max[j]
+                drive_cmd[j] = u
+                ctrl[actuators[j]] = u
+            if hot:
+                for i in range(thermal.shape[0]):
+                    rise = act_state[temp_adr[i]]
+                    drive_temp[i] = ambient[i] + rise
+                    j = thermal[i]
+                    ctrl[actuators[j]] = drive_cmd[j] * (base[i] + alpha[i] * rise)
+        else:
+            for j in range(tau.shape[0]):
+                ctrl[actuators[j]] = tau[j]
+        if record and push_tick >= 0:
+            if (k + t_offset) // sub == push_tick:
+                for a in range(3):
+                    xfrc[trunk, a] = push_force[a]
+            elif (k + t_offset) // sub == push_tick + 1:
+                for a in range(3):
+                    xfrc[trunk, a] = 0.0
+        step2(m, d)
+        row = k - start
+        if record:
+            sens[row] = sensordata
+            tick_stance[tick] = stance
+            tick_phase[tick] = phase
+            tick_foot[tick] = foot_ref
+            if drives:
+                tick_cmd[tick] = drive_cmd
+                if hot:
+                    for i in range(thermal.shape[0]):
+                        tick_temp[tick, thermal[i]] = drive_temp[i]
+        k += 1
+        more = min(sub - 1, stop - k)
+        for _ in range(more):
+            step(m, d)
+            row += 1
+            if record:
+                sens[row] = sensordata
+        k += more
+        total = 0.0
+        for i in range(qacc.shape[0]):
+            total += qacc[i]
+        if not math.isfinite(total):
+            return k, tick + 1, DIVERGED, 0
+    return k, (k - start + sub - 1) // sub, DONE, 0
+
+
+def _f64(a: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
+def _i64(a: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=np.int64)
+
+
+def supports(controller: object) -> bool:
+    """Whether ``controller`` can run compiled: the model controller on the flat ground."""
+    return isinstance(controller, ModelController) and controller.terrain is None
+
+
+class CompiledLoop:
+    """One run's compiled loop (:func:`run_ticks`), its arguments bound once.
+
+    The record's buffers are the loop's own (``sens``, ``tick_*``); ``driver`` is the run's
+    :class:`quadsim.drives.dcmotor.Driver` or None (ideal torque motors).
+    """
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        data: mujoco.MjData,
+        controller: object,
+        actuators: np.ndarray,
+        sub: int,
+        buffers: dict[str, np.ndarray],
+        driver: object | None = None,
+        push: tuple[int, np.ndarray, int] | None = None,
+    ) -> None:
+        c = controller
+        qp = c.qp
+        self.model, self.data, self.controller, self.sub = model, data, c, sub
+        self.dt = float(model.opt.timestep)
+        self.trunk = c.trunk
+        self.qp_call = QPCall(qp)
+        self.qp_status = np.zeros(4, dtype=np.int64)
+        self.qp_status[0] = qp.failures
+        self.head = (MJ_STEP, MJ_STEP1, MJ_STEP2, DAQP_QUADPROG, model._address, data._address)
+        nothing = np.zeros(0)
+        push_tick, push_force = (-1, np.zeros(3)) if push is None else (push[0], _f64(push[1]))
+        cfg, gait = c.config, c.gait
+        self.state = (
+            data.sensordata, data.qpos, data.qvel, data.qacc, data.xmat, data.subtree_com,
+            data.site_xpos, data.cdof, data.ctrl, data.act, data.xfrc_applied, push_tick,
+            push_force,
+            _i64(c.touch), c._site_ids, c.v_avg, c.v_alpha, c.pf, c._touch, c.state, c.t_lift,
+            c.t_lo, c.t_contact, c.t_seek, c.p1, c.flight, gait.period, cfg.force_ramp,
+            cfg.contact_force, TOUCHDOWN_TOLERANCE, c.stance, c.scale, c._lifting,
+            gait.start_time, _f64(c.offsets), c.phase,
+            c.table, cfg.touchdown_speed, c.ref, c.trunk, c.r_des, c.p_ref, c._cmd, c.dt,
+            cfg.position_error_max, c.sway_state, c._gains, c.mass, GRAVITY, c.inertia,
+            c.hips, c.leg_mass, c.wrench, qp.weight, REGULARISATION, SMOOTHING, qp.f,
+            qp.force_min, qp.force_max, qp.a, qp.h, qp.g, qp.upper, qp.lower, qp.sense,
+            float(cfg.sway), c.mid_swing, c.signs,
+            c.stance_half, c.neutral, c.gains.foothold_k, cfg.foothold_max, c.foot_radius,
+            c.footholds, c.shift, c.jac, c.kp_s, c.kd_s, _i64(c.dof), c.limit, c.tau,
+            c.foot_ref, c.compensate, c.damping, c.friction, FRICTION_SPEED, c._jac_roots,
+            c._jac_chains, c._jac_len,
+        )  # fmt: skip
+        if driver is None:
+            drive = (False, nothing, nothing, False, np.zeros(0, np.int64),
+                     np.zeros(0, np.int64), nothing, nothing, nothing, np.zeros(12),
+                     nothing)  # fmt: skip
+        else:
+            drive = (True, _f64(driver.inv_ratio), _f64(driver.u_max), driver.hot,
+                     _i64(driver.thermal), _i64(driver.temp_adr), _f64(driver.ambient),
+                     _f64(driver.alpha), _f64(driver.base), np.zeros(12),
+                     np.full(driver.thermal.size, np.nan))  # fmt: skip
+        self.drive_cmd, self.drive_temp = drive[-2], drive[-1]
+        self.driver = driver
+        b = buffers
+        self.tail = (_i64(actuators), *drive, b["sens"], b["stance"], b["phase"], b["foot"],
+                     b["cmd"], b["temp"], self.qp_call.x, self.qp_call.result_i32,
+                     self.qp_status)  # fmt: skip
+
+    def _references(self, start: int, stop: int, t_offset: int) -> tuple[np.ndarray, ...]:
+        """The command of every tick from step ``start`` to ``stop`` (the Python tick's)."""
+        c, dt = self.controller, self.dt
+        ticks = range(start, stop, self.sub)
+        n = len(ticks)
+        v, a = np.empty(n), np.empty(n)
+        if c.plan is None:
+            for i, k in enumerate(ticks):
+                v[i], a[i] = c.command.at((k + t_offset) * dt)
+            return v, a, np.zeros(n, dtype=bool), np.zeros(n), np.zeros(n), np.zeros(n), False
+        steps, z, vz, az = np.empty(n, dtype=bool), np.empty(n), np.empty(n), np.empty(n)
+        for i, k in enumerate(ticks):
+            t = (k + t_offset) * dt
+            v[i], a[i] = c.command.at(t)
+            steps[i] = c.plan.steps_at(t)
+            z[i], vz[i], az[i] = c.plan.height_at(t)
+        return v, a, steps, z, vz, az, True
+
+    def advance(
+        self, start: int, stop: int, *, t_offset: int = 0, record: bool = True
+    ) -> tuple[int, int, bool]:
+        """Step from step ``start`` to ``stop`` (a whole span of ticks).
+
+        The time of step k is ``(k + t_offset) dt`` (the settling's t < 0).
+
+        Returns:
+          (the step reached, the ticks done, whether the accelerations became non-finite).
+
+        Raises:
+          SimulationError: The stance QP failed too often.
+          ReachError: A swing plan found no pose for its foothold.
+        """
+        c, data = self.controller, self.data
+        self.k, self.tick = start, 0
+        refs = self._references(start, stop, t_offset)
+        self.qp_call.refresh()
+        problem, result = self.qp_call.addresses
+        k, resume = start, False
+        while True:
+            k, tick, why, n_lift = run_ticks(
+                *self.head, problem, result, k, stop, start, t_offset, self.sub, self.dt,
+                resume, record, *refs, *self.state, *self.tail,
+            )  # fmt: skip
+            self.k, self.tick = k, tick
+            if why != LIFT:
+                break
+            # The lift-off's swing plan (path, inverse kinematics, eq. 9 tables) in Python.
+            rot = data.xmat[self.trunk].reshape(3, 3)
+            t = (k + t_offset) * self.dt
+            c._plan(c._lifting[:n_lift].tolist(), t, rot, data.qpos[0:3], c._cmd[0])
+            resume = True
+        failures = int(self.qp_status[0])
+        if failures != c.qp_failures:
+            if c.qp_failures == 0:
+                c.first_qp_failure = int(self.qp_status[2]) * self.dt
+            c.qp.failures = c.qp_failures = failures
+        if self.driver is not None:
+            self.driver.command = self.drive_cmd.copy()
+            self.driver.temperature = self.drive_temp.copy()
+        if why == QP_FAILED:
+            raise too_many_failures(failures, int(self.qp_status[1]))
+        return k, tick, why == DIVERGED

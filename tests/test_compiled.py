@@ -1,0 +1,132 @@
+"""The compiled closed loop (quadsim.control.compiled) against the Python loop it replaces."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import daqp
+import mujoco
+import numpy as np
+import pytest
+
+from quadsim.control import compiled
+from quadsim.control.model_controller import ModelController
+from quadsim.run import RunSpec, prepare, simulate
+from quadsim.sim import ARRAY_FIELDS, DRIVE_FIELDS, SensorLayout
+
+
+def _both(spec: RunSpec, monkeypatch: pytest.MonkeyPatch):
+    """The same prepared run through the compiled loop and through the Python loop."""
+    prep = prepare(spec)
+    fast = simulate(prep)
+    with monkeypatch.context() as m:
+        m.setattr(compiled, "supports", lambda controller: False)
+        slow = simulate(prep)
+    return fast, slow
+
+
+@pytest.mark.parametrize(
+    "spec",
+    [
+        RunSpec(gait="trot", duration=2.0),
+        # The body sway (kernels.sway); a gait with a flight phase; a mission's references.
+        RunSpec(gait="walk", duration=2.0),
+        RunSpec(gait="bound", duration=2.0),
+        RunSpec(mission=Path(__file__).parent / "data" / "mission_short.toml"),
+        # Drives in the loop: the current clamp and the hot winding's R(T)/R compensation.
+        RunSpec(gait="trot", duration=2.0, drives="tests/data/drives_thermal.toml", ambient=60),
+    ],
+    ids=["trot", "walk", "bound", "mission", "drives-hot"],
+)
+def test_the_compiled_loop_records_what_the_python_loop_records(spec, monkeypatch) -> None:
+    fast, slow = _both(spec, monkeypatch)
+    assert len(fast) == len(slow) > 0
+    for name in ARRAY_FIELDS + DRIVE_FIELDS:
+        a, b = getattr(fast, name), getattr(slow, name)
+        if a is None:
+            assert b is None, name
+            continue
+        # Bit for bit (NaN where both have none): the same operations in the same order.
+        np.testing.assert_array_equal(a, b, err_msg=name)
+    assert fast.meta == slow.meta
+
+
+def test_a_pushed_run_is_the_same_in_both_loops(monkeypatch) -> None:
+    from quadsim import locomotion
+
+    prep = prepare(RunSpec(gait="trot", duration=2.0))
+    push = (1.0, np.array([0.0, 12.0, 0.0]))
+
+    def run():
+        return locomotion.run_gait(prep.model, prep.gait, 2.0, prep.robot, push=push)
+
+    fast = run()
+    with monkeypatch.context() as m:
+        m.setattr(compiled, "supports", lambda controller: False)
+        slow = run()
+    np.testing.assert_array_equal(fast.torque, slow.torque)
+    np.testing.assert_array_equal(fast.trunk_linvel, slow.trunk_linvel)
+    # The push moved the trunk sideways: it was applied, in both.
+    vy = fast.trunk_linvel[:, 1]
+    assert np.abs(vy[fast.time > 1.0]).max() > 5 * np.abs(vy[fast.time < 1.0]).max()
+
+
+def test_the_c_call_of_daqp_solves_as_its_python_wrapper_on_a_runs_qps() -> None:
+    """QPCall's structs against daqp.solve, on the stance QPs of a trot (bit for bit)."""
+    prep = prepare(RunSpec(gait="trot", duration=1.0))
+    model = prep.model
+    ctl = ModelController(prep.gait)
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
+    mujoco.mj_forward(model, data)
+    ctl.reset(model, data)
+    call = compiled.QPCall(ctl.qp)
+    act = SensorLayout.of(model).actuator
+    solved = 0
+    for k in range(1500):
+        if k % 4 == 0:
+            mujoco.mj_step1(model, data)
+            data.ctrl[act] = ctl.compute((k - 1000) * model.opt.timestep, data)
+            qp = ctl.qp
+            x, _, flag, _ = daqp.solve(qp.h, qp.g, qp.constraints, qp.upper, qp.lower, qp.sense)
+            problem, result = call.addresses
+            compiled.DAQP_QUADPROG(result, problem, None)
+            assert call.result_i32[compiled.QP_EXITFLAG] == flag
+            np.testing.assert_array_equal(call.x, x)
+            solved += flag == 1
+            mujoco.mj_step2(model, data)
+        else:
+            mujoco.mj_step(model, data)
+    assert solved > 300
+
+
+def test_an_error_of_the_chunks_consumer_stops_the_run(monkeypatch) -> None:
+    """on_chunk runs on a thread beside the compiled loop; its error still ends the run."""
+    prep = prepare(RunSpec(gait="trot", duration=4.0))
+    seen: list[float] = []
+
+    def consumer(chunk):
+        seen.append(float(chunk.time[0]))
+        if len(seen) == 2:
+            raise OSError("disk full")
+
+    with pytest.raises(OSError, match="disk full"):
+        simulate(prep, on_chunk=consumer)
+    # In order, and the run stopped within a chunk of the failing one.
+    assert seen[:2] == [0.0, 1.0] and len(seen) <= 3
+
+
+def test_every_chunk_reaches_the_consumer_before_the_run_returns() -> None:
+    prep = prepare(RunSpec(gait="trot", duration=3.0))
+    seen = []
+    rec = simulate(prep, on_chunk=lambda chunk: seen.append(len(chunk)))
+    assert sum(seen) == len(rec) and len(seen) == 3
+
+
+def test_the_c_entry_points_are_the_loaded_libraries() -> None:
+    """ctypes opened the very libmujoco the bindings use (one copy mapped in the process)."""
+    maps = Path("/proc/self/maps")
+    if not maps.exists():
+        pytest.skip("no /proc/self/maps on this system")
+    paths = {line.split()[-1] for line in maps.read_text().splitlines() if "libmujoco" in line}
+    assert len(paths) == 1, paths
