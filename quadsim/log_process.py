@@ -1,11 +1,14 @@
 """The run's log writers in a process of their own, beside the one that steps MuJoCo.
 
-``mujoco.mj_step`` holds Python's GIL, so in a model-controlled run a writer thread cannot
-encode while the robot is stepped: the MCAP and Rerun encoding (some 30 ms per simulated
-second, docs/performance.md) added to the stepping core's time. A forked writer process
-encodes on the other core: the stepping process only pickles each chunk into a pipe (about
-1 ms per simulated second). The writers are the same objects with the same chunks, so the
-files' bytes are those of writing in the stepping process (tests/test_log_process.py).
+Where the control loop is Python (the model mode on a terrain), ``mujoco.mj_step`` and the
+controller hold Python's GIL, so a writer thread cannot encode while the robot is stepped:
+the MCAP and Rerun encoding (some 30 ms per simulated second, docs/performance.md) added to
+the stepping core's time. A forked writer process encodes on the other core: the stepping
+process only pickles each chunk into a pipe (about 1 ms per simulated second). The writers
+are the same objects with the same chunks, so the files' bytes are those of writing in the
+stepping process (tests/test_log_process.py). The compiled loop of the flat ground
+(quadsim.control.compiled) and the servo mode's rollout release the GIL; their logs are
+written on a thread instead, which measured faster (docs/performance.md).
 
 Where ``fork`` is not available the writers stay in the calling process.
 """

@@ -51,8 +51,10 @@ status = open("/proc/self/status").read()
 child = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
 print(int(status.split("VmHWM:")[1].split()[0]) / 1024, child)
 """
-"""Runs a script and prints its own peak RSS (VmHWM) and its largest child's (the log writer)
-[MB]. Read from this benchmark's own children instead, a run's peak would also count the
+"""Runs a script and prints its own peak RSS (VmHWM) and its largest child's [MB] (a log
+writer process where the run has one, quadsim.log_process; on the flat ground the logs are
+written on a thread, and the largest child is a short-lived helper some library starts).
+Read from this benchmark's own children instead, a run's peak would also count the
 benchmark's pages the run process holds between fork and exec."""
 
 
@@ -60,7 +62,7 @@ def peak_memory() -> tuple[float, float]:
     """Peak resident memory of a 60 s default trot with its logs, in a process of its own.
 
     Returns:
-      (the stepping process's peak, its log writer's peak) [MB].
+      (the stepping process's peak, its largest child's peak) [MB].
     """
     with tempfile.TemporaryDirectory() as tmp:
         args = ["--duration", "60", "--out", str(Path(tmp) / "m"), "--quiet"]
@@ -452,8 +454,8 @@ def bench(args: argparse.Namespace) -> int:
         total = parent + child
         print(
             f"peak resident memory, 60 s trot (run_trot.py in a new process): {parent:.0f} MB "
-            f"stepping + {child:.0f} MB log writer = {total:.0f} MB (the writer's pages shared "
-            f"with the stepping process counted twice); target < {MEMORY_TARGET_MB:.0f} MB "
+            f"stepping + {child:.0f} MB its largest child = {total:.0f} MB (a child's pages "
+            f"shared with the stepping process counted twice); target < {MEMORY_TARGET_MB:.0f} MB "
             f"{_verdict(total < MEMORY_TARGET_MB)}"
         )
         passed.append(total < MEMORY_TARGET_MB)
