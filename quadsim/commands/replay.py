@@ -162,6 +162,21 @@ def _on_sigterm(signum: int, frame: object) -> None:
     raise _SigtermError
 
 
+def _wait(proc: subprocess.Popen) -> int:
+    """``proc.wait()`` that Ctrl-C and SIGTERM always interrupt.
+
+    A signal sent to the process may land on any of its threads (rerun-sdk starts some); the
+    main thread, blocked in ``waitpid``, then does not run Python's handler until the server
+    ends. The likely cause of a 30 s hang seen once in the test suite under load. Waiting in
+    short slices lets the interpreter run the handler within 0.2 s.
+    """
+    while True:
+        try:
+            return proc.wait(timeout=0.2)
+        except subprocess.TimeoutExpired:
+            continue
+
+
 def _serve(rrd: Path, note: str, web_port: int, grpc_port: int) -> int:
     """Serve ``rrd`` until Ctrl-C or SIGTERM (or the server's own end); the exit status."""
     from quadsim import rerun_log
@@ -178,7 +193,7 @@ def _serve(rrd: Path, note: str, web_port: int, grpc_port: int) -> int:
             print(f"serving {rrd} in the Rerun web viewer{note}", flush=True)
             print(f"open {url}", flush=True)
             print("Ctrl-C stops the server (exit status 130)", flush=True)
-            code = proc.wait()
+            code = _wait(proc)
     except (KeyboardInterrupt, _SigtermError) as exc:
         if proc is not None:  # else start_web_viewer has stopped what it started
             rerun_log.stop(proc)
