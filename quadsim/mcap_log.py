@@ -711,17 +711,22 @@ def read_mcap(path: str | Path, recover: bool = False) -> dict[str, Any]:
     """
     path = Path(path)
     data: dict[str, list[bytes]] = {}
+    stamps: dict[str, list[int]] = {}
     counts: dict[str, int] = {}
     complete = True
     with path.open("rb") as f:
         try:
+            # In file order: the reader's log-time merge (a heap over every message) took
+            # half of reading a 22.5 s mission's 225,000 messages; each topic is put in
+            # log-time order below, which a quadsim file already is.
             if recover:
                 it = NonSeekingReader(f).iter_messages(log_time_order=False)
             else:
-                it = make_reader(f).iter_messages()
+                it = make_reader(f).iter_messages(log_time_order=False)
             for _, channel, message in it:
                 counts[channel.topic] = counts.get(channel.topic, 0) + 1
                 data.setdefault(channel.topic, []).append(message.data)
+                stamps.setdefault(channel.topic, []).append(message.log_time)
         except Exception as exc:  # a truncated file ends with a reader error
             if not recover:
                 raise QuadsimError(
@@ -729,6 +734,10 @@ def read_mcap(path: str | Path, recover: bool = False) -> dict[str, Any]:
                     "it may come from a killed run: read it with recover=True"
                 ) from None
             complete = False
+    for topic, times in stamps.items():
+        t = np.asarray(times)
+        if np.any(t[1:] < t[:-1]):  # a file another writer interleaved: log-time order
+            data[topic] = [data[topic][i] for i in np.argsort(t, kind="stable")]
     per_sample = [counts.get(t, 0) for t in TOPICS]
     n = min(per_sample) if all(per_sample) else 0
     result: dict[str, Any] = {}

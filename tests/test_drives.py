@@ -214,6 +214,25 @@ def test_pareto_front_dominates_every_sample():
         assert np.any((front[:, 0] >= wi) & (front[:, 1] >= ti))
 
 
+@pytest.mark.parametrize("case", ["smooth", "ties", "one speed", "few"])
+def test_pareto_front_is_the_sorted_definitions_with_the_speed_bins(case):
+    """The binned prefilter (issue #21) keeps exactly the front of the plain sort."""
+    rng = np.random.default_rng(4)
+    n = 3 if case == "few" else 20_000
+    w, tau = rng.normal(0, 5, n), rng.normal(0, 10, n)
+    if case == "ties":
+        w, tau = np.round(w, 1), np.round(tau, 1)
+    elif case == "one speed":
+        w[:] = -2.0
+    a, t = np.abs(w), np.abs(tau)
+    order = np.lexsort((-t, -a))  # the definition: fastest first, then highest torque
+    running = np.concatenate(([-1.0], np.maximum.accumulate(t[order])[:-1]))
+    keep = t[order] > running
+    expected = tuple(zip(a[order][keep].tolist(), t[order][keep].tolist(), strict=True))
+    assert D.pareto_front(w, tau) == expected
+    assert len(expected) >= 1
+
+
 # --------------------------------------------------------------------------- selection
 
 
