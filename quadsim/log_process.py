@@ -1,14 +1,15 @@
 """The run's log writers in a process of their own, beside the one that steps MuJoCo.
 
-Where the control loop is Python (the model mode on a terrain), ``mujoco.mj_step`` and the
-controller hold Python's GIL, so a writer thread cannot encode while the robot is stepped:
-the MCAP and Rerun encoding (some 30 ms per simulated second, docs/performance.md) added to
-the stepping core's time. A forked writer process encodes on the other core: the stepping
-process only pickles each chunk into a pipe (about 1 ms per simulated second). The writers
-are the same objects with the same chunks, so the files' bytes are those of writing in the
-stepping process (tests/test_log_process.py). The compiled loop of the flat ground
-(quadsim.control.compiled) and the servo mode's rollout release the GIL; their logs are
-written on a thread instead, which measured faster (docs/performance.md).
+A control loop that holds Python's GIL while it steps (a Python loop calling ``mj_step``, as
+:func:`quadsim.control.loop.run` does for a controller of the user's) leaves a writer thread no
+time to encode: the MCAP and Rerun encoding (some 30 ms per simulated second,
+docs/performance.md) adds to the stepping core's time. A forked writer process encodes on the
+other core: the stepping process only pickles each chunk into a pipe (about 1 ms per
+simulated second). The writers are the same objects with the same chunks, so the files'
+bytes are those of writing in the stepping process (tests/test_log_process.py). The runs of
+``quadsim run`` release the GIL (the compiled model loop, quadsim.control.compiled, and the
+servo mode's rollout), so their logs are written on a thread instead, which measured faster;
+``Logs(process=True)`` asks for the process.
 
 Where ``fork`` is not available the writers stay in the calling process.
 """

@@ -116,11 +116,11 @@ class Logs:
     progress: bool = True
     """Show progress on a terminal."""
     process: bool | None = None
-    """Write the logs in a process of their own (quadsim.log_process); False: in the
-    stepping process (the same files). None: a process only for the model mode on a terrain,
-    whose Python loop holds the GIL; the compiled loop of the flat ground
-    (quadsim.control.compiled) and the servo mode's rollout thread release it, and their logs
-    on a thread of the same process measured faster (docs/performance.md)."""
+    """Write the logs in a process of their own (quadsim.log_process) instead of on a thread
+    of the stepping process (the same files). None or False: a thread; both control loops
+    release the GIL while they step (the servo mode's rollout, the compiled model loop,
+    quadsim.control.compiled), and the thread measured faster than the process
+    (docs/performance.md)."""
 
 
 @dataclass(frozen=True)

@@ -292,12 +292,10 @@ def run(spec: RunSpec, on_chunk: Callable[[sim.Record], None] | None = None) -> 
         urdf=_description(model, robot, out_dir) if logs_spec.mcap else "",
         inputs=_inputs(prep),
     )
-    # The writers encode on the other core (quadsim.log_process) where the Python control
-    # loop holds the GIL: the model mode on a terrain (quadsim.control.compiled.supports).
-    python_loop = (
-        prep.mode == "model" and prep.terrain is not None and prep.terrain.spec.kind != "flat"
-    )
-    process = logs_spec.process if logs_spec.process is not None else python_loop
+    # Both control loops that run here release the GIL while they step (the servo mode's
+    # rollout thread, the compiled model loop), so the writers run on a thread beside them;
+    # a writer process (quadsim.log_process) measured slower (docs/performance.md).
+    process = bool(logs_spec.process)
     if (logs_spec.mcap or logs_spec.rerun) and process and log_process.available():
         logs: _Logs | log_process.LogProcess = log_process.LogProcess(make_logs)
     else:

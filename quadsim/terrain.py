@@ -166,6 +166,23 @@ class Terrain:
         s = self.spec
         return s.length * math.tan(-s.angle) if s.kind == "slope" and s.angle < 0 else 0.0
 
+    def kernel_params(self) -> tuple[np.ndarray, np.ndarray]:
+        """(parameters, height field) for the compiled ground (quadsim.control.kernels).
+
+        The parameters: (kind, run_in, length, tan(angle), base, flat extent, steps, rise,
+        run, the stairs' far end, cell, half width, edge margin), each as :meth:`height`,
+        :meth:`safe_x` and :meth:`normals` compute them.
+        """
+        s = self.spec
+        kind = float(KINDS.index(s.kind))
+        end = s.run_in + s.steps * s.run + s.landing
+        params = np.array([
+            kind, s.run_in, s.length, math.tan(s.angle), self.base, _FLAT, s.steps, s.rise,
+            s.run, end, s.cell, s.width / 2, EDGE_MARGIN,
+        ], dtype=float)  # fmt: skip
+        field = self._field if self._field is not None else np.zeros((2, 2))
+        return params, np.ascontiguousarray(field, dtype=float)
+
     def height(self, x: np.ndarray | float, y: np.ndarray | float) -> np.ndarray:
         """Ground height under (x, y) [m], vectorised."""
         x = np.asarray(x, dtype=float)

@@ -35,8 +35,11 @@ def _both(spec: RunSpec, monkeypatch: pytest.MonkeyPatch):
         RunSpec(mission=Path(__file__).parent / "data" / "mission_short.toml"),
         # Drives in the loop: the current clamp and the hot winding's R(T)/R compensation.
         RunSpec(gait="trot", duration=2.0, drives="tests/data/drives_thermal.toml", ambient=60),
+        # A terrain: the ground followed, footholds off the stairs' edges, pyramids turned.
+        RunSpec(gait="trot", duration=7.0, terrain="stairs"),
+        RunSpec(gait="trot", duration=7.0, terrain="rough"),
     ],
-    ids=["trot", "walk", "bound", "mission", "drives-hot"],
+    ids=["trot", "walk", "bound", "mission", "drives-hot", "stairs", "rough"],
 )
 def test_the_compiled_loop_records_what_the_python_loop_records(spec, monkeypatch) -> None:
     fast, slow = _both(spec, monkeypatch)

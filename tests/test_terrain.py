@@ -301,3 +301,31 @@ def test_the_default_flat_terrain_runs_in_servo_mode(load_script, tmp_path):
     # On the floor the clearance is the trunk's least height over the whole run.
     lowest = mcap_log.read_mcap(out / "trot.mcap")["trunk_position"][:, 2].min()
     assert s["min_trunk_clearance_m"] == pytest.approx(lowest, abs=1e-12)
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_the_compiled_ground_is_the_terrains_to_the_bit(name):
+    """kernels.ground_height, ground_normal and safe_x (the compiled control loop's ground)
+    against Terrain.height, normals and safe_x."""
+    from quadsim.control import kernels
+
+    t = terrain.Terrain(terrain.load_terrain(name))
+    tp, field = t.kernel_params()
+    rng = np.random.default_rng(7)
+    x, y = rng.uniform(-1.0, 12.0, 3000), rng.uniform(-2.5, 2.5, 3000)
+    x[:5] = [np.nan, -60.0, 0.0, t.spec.run_in, 1e3]  # off the features and a diverged state
+    heights = np.array([kernels.ground_height(tp, field, a, b) for a, b in zip(x, y, strict=True)])
+    np.testing.assert_array_equal(heights, t.height(x, y))
+    normals = np.empty((x.size, 3))
+    for i in range(x.size):
+        kernels.ground_normal(tp, field, x[i], y[i], normals[i])
+    np.testing.assert_array_equal(normals[5:], t.normals(x[5:], y[5:]))
+    side = np.zeros(x.size)
+    side[::3] = rng.choice([-1.0, 1.0], side[::3].size)
+    expected_side = side.copy()
+    expected = t.safe_x(x[5:], 0.02, expected_side[5:])
+    moved = np.array([kernels.safe_x(tp, x[i], 0.02, side, i) for i in range(5, x.size)])
+    np.testing.assert_array_equal(moved, expected)
+    np.testing.assert_array_equal(side[5:], expected_side[5:])
+    if name == "stairs":
+        assert np.any(moved != x[5:])  # some points sat near an edge

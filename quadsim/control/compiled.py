@@ -15,8 +15,10 @@ The arithmetic is the Python tick's, operation for operation, so the records are
 bit-identical to it (tests/test_compiled.py); DAQP is called as its Python wrapper calls it
 (default settings, the same problem), which the tests check on the QPs of a run.
 
-Only the flat ground runs here (a terrain's height and normals are Python objects); a run on
-a terrain, or with another controller, keeps the Python loop.
+A terrain's ground is read through its compiled formulas (``kernels.ground_height``,
+``ground_normal``, ``safe_x``: ``Terrain``'s own, bit for bit); a foot touching down there
+returns to Python too, to turn its friction pyramid onto the ground's normal. Another
+controller keeps the Python loop.
 """
 
 from __future__ import annotations
@@ -34,15 +36,16 @@ from quadsim.control import kernels
 from quadsim.control.balance import MAX_FAILURES, REGULARISATION, SMOOTHING, too_many_failures
 from quadsim.control.model_controller import (
     FRICTION_SPEED,
+    GROUND_FILTER,
     TOUCHDOWN_TOLERANCE,
     ModelController,
 )
 from quadsim.params import GRAVITY
 
-DONE, LIFT, DIVERGED, QP_FAILED = 0, 1, 2, 3
+DONE, LIFT, DIVERGED, QP_FAILED, LANDED = 0, 1, 2, 3, 4
 """Why :func:`run_ticks` returned: the span is done, a leg lifts off (plan it, then resume),
-the accelerations became non-finite, the stance QP failed more than ``balance.MAX_FAILURES`` times.
-"""
+the accelerations became non-finite, the stance QP failed more than ``balance.MAX_FAILURES``
+times, a foot touched down on a terrain (turn its friction pyramid, then resume)."""
 QP_EXITFLAG = 8
 """Index of ``DAQPResult.exitflag`` in the result buffer read as int32 (after two pointers
 and two doubles)."""
@@ -118,7 +121,7 @@ class QPCall:
 @njit(cache=True, nogil=True)
 def run_ticks(
     step, step1, step2, quadprog, m, d, qp_problem, qp_result,
-    k, stop, start, t_offset, sub, dt, resume, record,
+    k, stop, start, t_offset, sub, dt, stage, record,
     cmd_v, cmd_a, stepping_at, z_ref, vz_ref, az_ref, planned,
     sensordata, qpos, qvel, qacc, xmat, subtree_com, site_xpos, cdof, ctrl, act_state,
     xfrc, push_tick, push_force,
@@ -135,41 +138,62 @@ def run_ticks(
     actuators, drives, inv_ratio, u_max, hot, thermal, temp_adr, ambient, alpha, base,
     drive_cmd, drive_temp,
     sens, tick_stance, tick_phase, tick_foot, tick_cmd, tick_temp, qp_x, qp_flags, qp_status,
+    on_terrain, tp, field, ground, was_stance, front, span, filter_time, level, tilt, rates,
+    z_ref_flat, edge_side,
 ):  # fmt: skip
     """Step from step ``k`` to ``stop`` with the model controller, a tick every ``sub`` steps.
 
     Mirrors :meth:`ModelController.compute` and the loop of :func:`quadsim.control.loop.run`
     (and its settling when ``record`` is False; the time of step k is ``(k + t_offset) dt``).
-    ``resume``: step1 and ``tick_front`` of the tick at ``k`` already ran (a lift-off was
-    planned in Python). ``qp_status`` holds (failures, last exit flag, the first failure's
-    step index, valid once a failure is counted). Returns (the step reached, the tick's index
-    in the span, why: DONE, LIFT, DIVERGED, QP_FAILED, the number of legs lifting off).
+    ``stage``: 0 a new tick; 1 its step1 and ground following ran (a touchdown's friction
+    pyramid was turned in Python); 2 its ``tick_front`` ran too (a lift-off was planned).
+    ``qp_status`` holds (failures, last exit flag, the first failure's step index, valid once
+    a failure is counted). Returns (the step reached, the tick's index in the span, why:
+    DONE, LIFT, LANDED, DIVERGED, QP_FAILED, the legs lifting off).
     """
     while k < stop:
         tick = (k - start) // sub
         t = (k + t_offset) * dt
-        if not resume:
+        stepping = stepping_at[tick] if planned else t >= start_time
+        if stage == 0:
             step1(m, d)
             cmd[0] = cmd_v[tick]
             cmd[1] = cmd_a[tick]
             if planned:
-                stepping = stepping_at[tick]
                 p_ref[2] = z_ref[tick]
                 cmd[2] = vz_ref[tick]
                 cmd[3] = az_ref[tick]
             else:
-                stepping = t >= start_time
                 cmd[2] = 0.0
                 cmd[3] = 0.0
+            stage = 1
+            if on_terrain:
+                for i in range(4):
+                    for a in range(3):
+                        pf[i, a] = site_xpos[sites[i], a]
+                if not planned:
+                    p_ref[2] = z_ref_flat
+                landed = kernels.follow_ground(
+                    tp, field, qpos, xmat[trunk].reshape(3, 3), hips, ground, stance,
+                    was_stance, pf, footholds_out, foot_radius, front, span, filter_time,
+                    ctl_dt, level, tilt, p_ref, r_des, rates,
+                )  # fmt: skip
+                if landed:
+                    return k, tick, LANDED, 0
+        if stage == 1:
+            if on_terrain:
+                cmd[2] += rates[0]
+                cmd[3] += rates[1]
             n_lift = kernels.tick_front(
                 t, sensordata, touch_adr, site_xpos, sites, qvel, v_avg, v_alpha, pf, touch,
                 state, t_lift, t_lo, t_contact, t_seek, p1, flight, period, ramp,
                 contact_force, tolerance, stance, scale, lifting, stepping, start_time,
                 offsets, phase,
             )  # fmt: skip
+            stage = 2
             if n_lift > 0:
                 return k, tick, LIFT, n_lift
-        resume = False
+        stage = 0
         if sway_amp > 0 and t >= start_time:
             kernels.sway(
                 phase, mid_swing, period, sway_amp, signs, xmat[trunk].reshape(3, 3), sway_state
@@ -193,9 +217,17 @@ def run_ticks(
         else:
             for i in range(f.shape[0]):
                 f[i] = qp_x[i]
+        if on_terrain:
+            kernels.footholds(
+                qpos[0:3], math.atan2(xmat[trunk, 3], xmat[trunk, 0]), v_avg, cmd[0], t, t_lo,
+                flight, stance_half, neutral, foothold_k, foothold_max, foot_radius,
+                footholds_out,
+            )  # fmt: skip
+            kernels.on_ground(tp, field, footholds_out, edge_side, foot_radius)
+        flat = not on_terrain
         kernels.tick_back(
-            t, True, qpos, xmat, trunk, v_avg, cmd[0], t_lo, flight, stance_half,
-            neutral, foothold_k, foothold_max, foot_radius, footholds_out, p1, True, shift,
+            t, flat, qpos, xmat, trunk, v_avg, cmd[0], t_lo, flight, stance_half,
+            neutral, foothold_k, foothold_max, foot_radius, footholds_out, p1, flat, shift,
             jac, qvel, pf, ref, kp_s, kd_s, stance, f, dof, limit, tau, foot_ref,
             with_compensation, damping, friction, friction_speed, cdof, subtree_com,
             site_xpos, sites, jac_roots, jac_chains, jac_len,
@@ -263,8 +295,8 @@ def _i64(a: np.ndarray) -> np.ndarray:
 
 
 def supports(controller: object) -> bool:
-    """Whether ``controller`` can run compiled: the model controller on the flat ground."""
-    return isinstance(controller, ModelController) and controller.terrain is None
+    """Whether ``controller`` can run compiled: the model controller, on any terrain."""
+    return isinstance(controller, ModelController)
 
 
 class CompiledLoop:
@@ -325,6 +357,13 @@ class CompiledLoop:
                      _f64(driver.alpha), _f64(driver.base), np.zeros(12),
                      np.full(driver.thermal.size, np.nan))  # fmt: skip
         self.drive_cmd, self.drive_temp = drive[-2], drive[-1]
+        if c.terrain is None:
+            tp, field = np.zeros(13), np.zeros((2, 2))
+        else:
+            tp, field = c._tp, c._field
+        self.ground = (c.terrain is not None, tp, field, c.ground, c._was_stance,
+                       np.ascontiguousarray(c._front), c._span, GROUND_FILTER, c.level,
+                       c.tilt, c._rates, c.z_ref, c.edge_side)  # fmt: skip
         self.driver = driver
         b = buffers
         self.tail = (_i64(actuators), *drive, b["sens"], b["stance"], b["phase"], b["foot"],
@@ -368,20 +407,26 @@ class CompiledLoop:
         refs = self._references(start, stop, t_offset)
         self.qp_call.refresh()
         problem, result = self.qp_call.addresses
-        k, resume = start, False
+        k, stage = start, 0
         while True:
             k, tick, why, n_lift = run_ticks(
                 *self.head, problem, result, k, stop, start, t_offset, self.sub, self.dt,
-                resume, record, *refs, *self.state, *self.tail,
+                stage, record, *refs, *self.state, *self.tail, *self.ground,
             )  # fmt: skip
             self.k, self.tick = k, tick
-            if why != LIFT:
+            if why == LIFT:
+                # The lift-off's swing plan (path, inverse kinematics, eq. 9 tables) in Python.
+                rot = data.xmat[self.trunk].reshape(3, 3)
+                t = (k + t_offset) * self.dt
+                c._plan(c._lifting[:n_lift].tolist(), t, rot, data.qpos[0:3], c._cmd[0])
+                stage = 2
+            elif why == LANDED:
+                c.qp.set_normals(c._normals(data))
+                self.qp_call.refresh()
+                problem, result = self.qp_call.addresses
+                stage = 1
+            else:
                 break
-            # The lift-off's swing plan (path, inverse kinematics, eq. 9 tables) in Python.
-            rot = data.xmat[self.trunk].reshape(3, 3)
-            t = (k + t_offset) * self.dt
-            c._plan(c._lifting[:n_lift].tolist(), t, rot, data.qpos[0:3], c._cmd[0])
-            resume = True
         failures = int(self.qp_status[0])
         if failures != c.qp_failures:
             if c.qp_failures == 0:

@@ -632,6 +632,202 @@ def sway(
         out[row, 0], out[row, 1] = c * x - s * y, s * x + c * y
 
 
+# --- The ground of a terrain, per point (quadsim.terrain.Terrain's formulas) -----------------
+
+FLAT, SLOPE, STAIRS, FIELD = 0, 1, 2, 3
+"""Terrain kinds in ``tp[0]`` (:meth:`quadsim.terrain.Terrain.kernel_params`)."""
+
+
+@njit(cache=True)
+def ground_height(tp: np.ndarray, field: np.ndarray, x: float, y: float) -> float:
+    """Ground height under (x, y) [m]: ``Terrain.height`` for one point.
+
+    ``tp``: (kind, run_in, length, tan(angle), base, flat extent, steps, rise, run, stairs'
+    end, cell, half width, edge margin) as ``Terrain.kernel_params`` packs them.
+    """
+    kind = int(tp[0])
+    if kind == SLOPE:
+        run_in, length = tp[1], tp[2]
+        along = min(max(x - run_in, 0.0), length)
+        z = tp[4] + along * tp[3] + 0.0 * y
+        return z if (x <= run_in + length + tp[5]) and (x >= -tp[5]) else 0.0
+    if kind == STAIRS:
+        k = np.floor((x - tp[1]) / tp[8]) + 1
+        top = min(max(k, 0.0), tp[6]) * tp[7]
+        return (top if x <= tp[9] else 0.0) + 0.0 * y
+    if kind == FIELD:
+        ny, nx = field.shape
+        u = (x - tp[1]) / tp[10]
+        v = (y + tp[11]) / tp[10]
+        if not math.isfinite(u):
+            u = -1.0
+        if not math.isfinite(v):
+            v = -1.0
+        inside = (u >= 0) and (u <= nx - 1) and (v >= 0) and (v <= ny - 1)
+        u = min(max(u, 0.0), nx - 1 - 1e-9)
+        v = min(max(v, 0.0), ny - 1 - 1e-9)
+        i, j = int(math.floor(v)), int(math.floor(u))
+        fu, fv = u - j, v - i
+        h00, h01 = field[i, j], field[i, j + 1]
+        h10, h11 = field[i + 1, j], field[i + 1, j + 1]
+        if fu >= fv:  # MuJoCo splits each cell along the diagonal (0,0)-(1,1)
+            z = h00 + fu * (h01 - h00) + fv * (h11 - h01)
+        else:
+            z = h00 + fv * (h10 - h00) + fu * (h11 - h10)
+        return z if inside else 0.0
+    return 0.0
+
+
+@njit(cache=True)
+def ground_normal(tp: np.ndarray, field: np.ndarray, x: float, y: float, out: np.ndarray) -> None:
+    """The unit ground normal at (x, y) into ``out`` (3,): ``Terrain.normals`` for one point."""
+    out[0], out[1], out[2] = 0.0, 0.0, 1.0
+    kind = int(tp[0])
+    if kind == FLAT or kind == STAIRS:
+        return
+    d = 0.01
+    h0 = ground_height(tp, field, x + d, y)
+    h1 = ground_height(tp, field, x - d, y)
+    h2 = ground_height(tp, field, x, y + d)
+    h3 = ground_height(tp, field, x, y - d)
+    n0 = -(h0 - h1) / (2 * d)
+    n1 = -(h2 - h3) / (2 * d)
+    norm = math.sqrt(n0 * n0 + n1 * n1 + 1.0)
+    out[0], out[1], out[2] = n0 / norm, n1 / norm, 1.0 / norm
+
+
+@njit(cache=True)
+def safe_x(tp: np.ndarray, x: float, foot_radius: float, side: np.ndarray, i: int) -> float:
+    """A foothold's x moved off a stair's edge (``Terrain.safe_x`` for one point).
+
+    The side ``side[i]`` the foothold keeps is updated in place.
+    """
+    if int(tp[0]) != STAIRS:
+        return x
+    margin = foot_radius + tp[12]
+    k = min(max(float(np.round((x - tp[1]) / tp[8])), 0.0), tp[6] - 1)
+    edge = tp[1] + k * tp[8]
+    near = abs(x - edge) < margin
+    nearest = 1.0 if x >= edge else -1.0
+    if near and side[i] == 0:
+        side[i] = nearest
+    chosen = nearest if side[i] == 0 else side[i]
+    return edge + chosen * margin if near else x
+
+
+@njit(cache=True)
+def on_ground(
+    tp: np.ndarray, field: np.ndarray, footholds: np.ndarray, side: np.ndarray, foot_radius: float
+) -> None:
+    """Footholds (foot centres) put on the ground under them, in place.
+
+    Off a stair's edge (:func:`safe_x`), the foot's radius off the ground along the normal.
+    """
+    n = np.empty(3)
+    for i in range(4):
+        x = safe_x(tp, footholds[i, 0], foot_radius, side, i)
+        footholds[i, 0] = x
+        z = ground_height(tp, field, x, footholds[i, 1])
+        ground_normal(tp, field, x, footholds[i, 1], n)
+        footholds[i, 2] = z + foot_radius / n[2]
+
+
+@njit(cache=True)
+def ground_targets(
+    tp: np.ndarray,
+    field: np.ndarray,
+    qpos: np.ndarray,
+    rot: np.ndarray,
+    hips: np.ndarray,
+    ground: np.ndarray,
+    stance: np.ndarray,
+    footholds: np.ndarray,
+    foot_radius: float,
+    front: np.ndarray,
+    span: float,
+) -> tuple[float, float]:
+    """Level and pitch of the ground the legs must reach [m, rad].
+
+    Each leg's is the lowest of: where its foot last stood, the ground under its hip, and
+    (swinging) its foothold; the lower leg of each pair (``front``: the front legs) sets the
+    pair's.
+    """
+    lo_front = math.inf
+    lo_rear = math.inf
+    for i in range(4):
+        hx = qpos[0] + (hips[i, 0] * rot[0, 0] + hips[i, 1] * rot[0, 1] + hips[i, 2] * rot[0, 2])
+        hy = qpos[1] + (hips[i, 0] * rot[1, 0] + hips[i, 1] * rot[1, 1] + hips[i, 2] * rot[1, 2])
+        reach = min(ground[i], ground_height(tp, field, hx, hy))
+        if not stance[i]:
+            reach = min(reach, footholds[i, 2] - foot_radius)
+        if front[i]:
+            lo_front = min(lo_front, reach)
+        else:
+            lo_rear = min(lo_rear, reach)
+    return 0.5 * (lo_front + lo_rear), math.atan2(lo_front - lo_rear, span)
+
+
+@njit(cache=True)
+def follow_ground(
+    tp: np.ndarray,
+    field: np.ndarray,
+    qpos: np.ndarray,
+    rot: np.ndarray,
+    hips: np.ndarray,
+    ground: np.ndarray,
+    stance: np.ndarray,
+    was_stance: np.ndarray,
+    feet: np.ndarray,
+    footholds: np.ndarray,
+    foot_radius: float,
+    front: np.ndarray,
+    span: float,
+    filter_time: float,
+    dt: float,
+    level: np.ndarray,
+    tilt: np.ndarray,
+    p_ref: np.ndarray,
+    r_des: np.ndarray,
+    rates: np.ndarray,
+) -> bool:
+    """Move the height and pitch references with the ground (critically damped filters).
+
+    ``rates`` gets the height reference's rate and acceleration [m/s, m/s^2]; ``r_des`` the
+    pitched attitude. Returns whether a foot touched down since the last tick (its friction
+    pyramid then turns onto the ground's normal, in Python).
+    """
+    for i in range(4):
+        if stance[i]:
+            ground[i] = feet[i, 2] - foot_radius
+    lvl, pitch = ground_targets(
+        tp, field, qpos, rot, hips, ground, stance, footholds, foot_radius, front, span
+    )
+    w = 1.0 / filter_time
+    level[2] = w * w * (lvl - level[0]) - 2.0 * w * level[1]
+    level[1] += dt * level[2]
+    level[0] += dt * level[1]
+    tilt[1] += dt * (w * w * (pitch - tilt[0]) - 2.0 * w * tilt[1])
+    tilt[0] += dt * tilt[1]
+    p_ref[2] += level[0]
+    pitch_rotation(tilt[0], r_des)
+    landed = False
+    for i in range(4):
+        if stance[i] and not was_stance[i]:
+            landed = True
+        was_stance[i] = stance[i]
+    rates[0], rates[1] = level[1], level[2]
+    return landed
+
+
+@njit(cache=True)
+def pitch_rotation(pitch: float, out: np.ndarray) -> None:
+    """Rotation about +y by -pitch into ``out`` (3, 3): the nose up by ``pitch`` [rad]."""
+    c, s = math.cos(pitch), math.sin(pitch)
+    out[0, 0], out[0, 1], out[0, 2] = c, 0.0, -s
+    out[1, 0], out[1, 1], out[1, 2] = 0.0, 1.0, 0.0
+    out[2, 0], out[2, 1], out[2, 2] = s, 0.0, c
+
+
 # --- The paper's eq. 9 for one leg, compiled ---------------------------------------------------
 
 

@@ -84,12 +84,6 @@ def _yaw_rotation(yaw: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def _pitch_rotation(pitch: float) -> np.ndarray:
-    """Rotation about +y by -pitch: the nose up by ``pitch`` [rad] (REP 103's pitch is -)."""
-    c, s = math.cos(pitch), math.sin(pitch)
-    return np.array([[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]])
-
-
 def neutral_feet(gait: Gait, geoms: dict[str, LegGeometry]) -> np.ndarray:
     """Each foot's neutral point in the trunk frame at the gait's stance height, (4, 3) [m].
 
@@ -249,7 +243,6 @@ class ModelController(Controller):
         """Ground level the trunk height follows, its rate and acceleration [m, m/s, m/s^2]."""
         self.tilt = np.zeros(2)
         """Ground pitch the trunk follows and its rate [rad, rad/s]."""
-        self.pitch_des = 0.0
         self.edge_side = np.zeros(4)
         """Side of a stair's edge each foothold keeps during its flight (Terrain.safe_x)."""
         self._was_stance = np.ones(4, dtype=bool)
@@ -309,12 +302,14 @@ class ModelController(Controller):
         self.mid_swing = (1.0 + gait.duty_factor) / 2
         self.sway_state = np.zeros((3, 3))
         """Body sway: offset, velocity, acceleration of the trunk reference (rows), world."""
+        self._rates = np.zeros(2)
+        """The height reference's rate and acceleration from the ground [m/s, m/s^2]."""
         if self.terrain is not None:
+            self._tp, self._field = self.terrain.kernel_params()
             self.footholds[:] = data.site_xpos[self.sites]
             self.ground[:] = self.footholds[:, 2] - self.foot_radius
             self.level[0], self.tilt[0] = self._ground_targets(data)
-            self.pitch_des = self.tilt[0]
-            self.r_des = _pitch_rotation(self.pitch_des)
+            kernels.pitch_rotation(self.tilt[0], self.r_des)
             self.qp.set_normals(self._normals(data))
 
     # -- the tick -------------------------------------------------------------------------
@@ -415,6 +410,11 @@ class ModelController(Controller):
 
     # -- the terrain ----------------------------------------------------------------------
 
+    @property
+    def pitch_des(self) -> float:
+        """Desired trunk pitch: the ground's, filtered [rad]."""
+        return float(self.tilt[0])
+
     def _ground_targets(self, data: mujoco.MjData) -> tuple[float, float]:
         """Level and pitch of the ground the legs must reach [m, rad].
 
@@ -423,12 +423,10 @@ class ModelController(Controller):
         stretched towards its singular straight pose: not the trailing leg still on the lower
         stair, nor a leg reaching down a slope ahead; a leg on higher ground bends instead.
         """
-        hips = data.qpos[0:3] + self.hips @ data.xmat[self.trunk].reshape(3, 3).T
-        reach = np.minimum(self.ground, self.terrain.height(hips[:, 0], hips[:, 1]))
-        held = self.footholds[:, 2] - self.foot_radius
-        reach = np.where(self.stance, reach, np.minimum(reach, held))
-        front, rear = reach[self._front].min(), reach[self._rear].min()
-        return 0.5 * float(front + rear), math.atan2(float(front - rear), self._span)
+        return kernels.ground_targets(
+            self._tp, self._field, data.qpos, data.xmat[self.trunk].reshape(3, 3), self.hips,
+            self.ground, self.stance, self.footholds, self.foot_radius, self._front, self._span,
+        )  # fmt: skip
 
     def _follow_ground(self, data: mujoco.MjData) -> tuple[float, float]:
         """Move the height and pitch references with the ground.
@@ -439,24 +437,15 @@ class ModelController(Controller):
         Returns:
           The height reference's rate [m/s] and acceleration [m/s^2].
         """
-        np.copyto(self.ground, self.pf[:, 2] - self.foot_radius, where=self.stance)
-        level, pitch = self._ground_targets(data)
-        w, dt = 1.0 / GROUND_FILTER, self.dt
-        lv = self.level
-        lv[2] = w * w * (level - lv[0]) - 2.0 * w * lv[1]
-        lv[1] += dt * lv[2]
-        lv[0] += dt * lv[1]
-        tl = self.tilt
-        tl[1] += dt * (w * w * (pitch - tl[0]) - 2.0 * w * tl[1])
-        tl[0] += dt * tl[1]
-        self.p_ref[2] += lv[0]
-        self.pitch_des = tl[0]
-        self.r_des = _pitch_rotation(self.pitch_des)
-        landed = self.stance & ~self._was_stance
-        self._was_stance[:] = self.stance
-        if landed.any():
+        landed = kernels.follow_ground(
+            self._tp, self._field, data.qpos, data.xmat[self.trunk].reshape(3, 3), self.hips,
+            self.ground, self.stance, self._was_stance, self.pf, self.footholds,
+            self.foot_radius, self._front, self._span, GROUND_FILTER, self.dt, self.level,
+            self.tilt, self.p_ref, self.r_des, self._rates,
+        )  # fmt: skip
+        if landed:
             self.qp.set_normals(self._normals(data))
-        return float(lv[1]), float(lv[2])
+        return float(self._rates[0]), float(self._rates[1])
 
     def _normals(self, data: mujoco.MjData) -> np.ndarray:
         """The ground normal under each foot, (4, 3)."""
@@ -469,10 +458,7 @@ class ModelController(Controller):
         A foothold is first moved off a step's edge (``Terrain.safe_x``); the foot centre
         then stands its radius off the ground along the normal.
         """
-        footholds[:, 0] = self.terrain.safe_x(footholds[:, 0], self.foot_radius, side)
-        z = self.terrain.height(footholds[:, 0], footholds[:, 1])
-        n = self.terrain.normals(footholds[:, 0], footholds[:, 1])
-        footholds[:, 2] = z + self.foot_radius / n[:, 2]
+        kernels.on_ground(self._tp, self._field, footholds, side, self.foot_radius)
 
     def _sway(self, rot: np.ndarray) -> None:
         """Trunk reference offset, velocity and acceleration of the body sway (world frame).
