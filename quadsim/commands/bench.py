@@ -52,8 +52,8 @@ child = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
 print(int(status.split("VmHWM:")[1].split()[0]) / 1024, child)
 """
 """Runs a script and prints its own peak RSS (VmHWM) and its largest child's [MB] (a log
-writer process where the run has one, quadsim.log_process; on the flat ground the logs are
-written on a thread, and the largest child is a short-lived helper some library starts).
+writer process where the run has one, quadsim.log_process; run_trot.py writes its logs on a
+thread, and its largest child is a short-lived helper some library starts).
 Read from this benchmark's own children instead, a run's peak would also count the
 benchmark's pages the run process holds between fork and exec."""
 

@@ -7,9 +7,9 @@ the controller for torques, writes them as the motors' controls and finishes the
 sample k holds the sensors of the state before step k and the torque applied during it, the
 same alignment as :func:`quadsim.sim.run`.
 
-The model controller on the flat ground runs the same loop compiled
-(:mod:`quadsim.control.compiled`: a chunk per call, the same numbers); this Python loop
-serves terrains and any other :class:`~quadsim.control.interface.Controller`.
+The model controller runs the same loop compiled (:mod:`quadsim.control.compiled`: a chunk
+per call, the same numbers); this Python loop serves any other
+:class:`~quadsim.control.interface.Controller`.
 
 The torque in the record is the ``jointactuatorfrc`` sensor of a motor, i.e. exactly what the
 actuator applied after MuJoCo clamped it to the drive's limit: there is no servo damping to
