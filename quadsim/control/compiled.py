@@ -315,7 +315,7 @@ class CompiledLoop:
         sub: int,
         buffers: dict[str, np.ndarray],
         driver: object | None = None,
-        push: tuple[int, np.ndarray, int] | None = None,
+        push: tuple[int, np.ndarray] | None = None,
     ) -> None:
         c = controller
         qp = c.qp
@@ -408,25 +408,35 @@ class CompiledLoop:
         self.qp_call.refresh()
         problem, result = self.qp_call.addresses
         k, stage = start, 0
-        while True:
-            k, tick, why, n_lift = run_ticks(
-                *self.head, problem, result, k, stop, start, t_offset, self.sub, self.dt,
-                stage, record, *refs, *self.state, *self.tail, *self.ground,
-            )  # fmt: skip
-            self.k, self.tick = k, tick
-            if why == LIFT:
-                # The lift-off's swing plan (path, inverse kinematics, eq. 9 tables) in Python.
-                rot = data.xmat[self.trunk].reshape(3, 3)
-                t = (k + t_offset) * self.dt
-                c._plan(c._lifting[:n_lift].tolist(), t, rot, data.qpos[0:3], c._cmd[0])
-                stage = 2
-            elif why == LANDED:
-                c.qp.set_normals(c._normals(data))
-                self.qp_call.refresh()
-                problem, result = self.qp_call.addresses
-                stage = 1
-            else:
-                break
+        try:
+            while True:
+                k, tick, why, n_lift = run_ticks(
+                    *self.head, problem, result, k, stop, start, t_offset, self.sub, self.dt,
+                    stage, record, *refs, *self.state, *self.tail, *self.ground,
+                )  # fmt: skip
+                self.k, self.tick = k, tick
+                if why == LIFT:
+                    # The lift-off's swing plan (path, inverse kinematics, eq. 9 tables) in Python.
+                    rot = data.xmat[self.trunk].reshape(3, 3)
+                    t = (k + t_offset) * self.dt
+                    c._plan(c._lifting[:n_lift].tolist(), t, rot, data.qpos[0:3], c._cmd[0])
+                    stage = 2
+                elif why == LANDED:
+                    c.qp.set_normals(c._normals(data))
+                    self.qp_call.refresh()
+                    problem, result = self.qp_call.addresses
+                    stage = 1
+                else:
+                    break
+        finally:  # also when a swing plan raised: the run's record and meta stay true
+            self._sync()
+        if why == QP_FAILED:
+            raise too_many_failures(int(self.qp_status[0]), int(self.qp_status[1]))
+        return k, tick, why == DIVERGED
+
+    def _sync(self) -> None:
+        """The QP failures and the drives' last command back to their Python owners."""
+        c = self.controller
         failures = int(self.qp_status[0])
         if failures != c.qp_failures:
             if c.qp_failures == 0:
@@ -435,6 +445,3 @@ class CompiledLoop:
         if self.driver is not None:
             self.driver.command = self.drive_cmd.copy()
             self.driver.temperature = self.drive_temp.copy()
-        if why == QP_FAILED:
-            raise too_many_failures(failures, int(self.qp_status[1]))
-        return k, tick, why == DIVERGED
