@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import daqp
@@ -133,3 +134,31 @@ def test_the_c_entry_points_are_the_loaded_libraries() -> None:
         pytest.skip("no /proc/self/maps on this system")
     paths = {line.split()[-1] for line in maps.read_text().splitlines() if "libmujoco" in line}
     assert len(paths) == 1, paths
+
+
+@pytest.mark.parametrize(
+    ("rate", "duration", "every"),
+    [(1000.0, 1.5, 1), (2000.0, 1.5, 1), (666.0, 1.5, 1), (500.0, 1.5013, 1), (500.0, 1.5, 3)],
+    ids=["1 kHz", "every step", "666 Hz", "a partial last tick", "every 3rd step kept"],
+)
+def test_both_loops_agree_at_other_rates_durations_and_record_steps(
+    rate: float, duration: float, every: int, monkeypatch
+) -> None:
+    from quadsim import locomotion
+
+    prep = prepare(RunSpec(gait="trot", duration=2.0))
+    gait = dataclasses.replace(
+        prep.gait, control=dataclasses.replace(prep.gait.control, rate_hz=rate)
+    )
+
+    def run():
+        return locomotion.run_gait(prep.model, gait, duration, prep.robot, record_every=every)
+
+    fast = run()
+    with monkeypatch.context() as m:
+        m.setattr(compiled, "supports", lambda controller: False)
+        slow = run()
+    assert len(fast) == len(slow) == len(np.arange(round(duration / 5e-4))[::every])
+    for name in ("torque", "q", "qd", "stance", "phase", "q_ref", "foot_force"):
+        np.testing.assert_array_equal(getattr(fast, name), getattr(slow, name), err_msg=name)
+    assert fast.meta["control_rate_hz"] == slow.meta["control_rate_hz"]
