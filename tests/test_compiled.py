@@ -162,3 +162,22 @@ def test_both_loops_agree_at_other_rates_durations_and_record_steps(
     for name in ("torque", "q", "qd", "stance", "phase", "q_ref", "foot_force"):
         np.testing.assert_array_equal(getattr(fast, name), getattr(slow, name), err_msg=name)
     assert fast.meta["control_rate_hz"] == slow.meta["control_rate_hz"]
+
+
+def test_a_subclass_that_changes_the_tick_keeps_the_python_loop() -> None:
+    """A user's ModelController with its own compute is run as written, not compiled."""
+    from quadsim.control import loop
+
+    calls = {"n": 0}
+
+    class Counting(ModelController):
+        def compute(self, t, data):
+            calls["n"] += 1
+            return super().compute(t, data)
+
+    prep = prepare(RunSpec(gait="trot", duration=1.0))
+    assert compiled.supports(ModelController(prep.gait))
+    assert not compiled.supports(Counting(prep.gait))
+    ctl = Counting(prep.gait)
+    rec = loop.run(prep.model, ctl, prep.gait, 1.0)
+    assert calls["n"] == 250 + 500 and len(rec) == 2000

@@ -294,9 +294,21 @@ def _i64(a: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=np.int64)
 
 
+_TICK_METHODS = (
+    "compute", "_sway", "_follow_ground", "_ground_targets", "_footholds", "_on_ground",
+)  # fmt: skip
+"""The ModelController methods whose work :func:`run_ticks` does itself."""
+
+
 def supports(controller: object) -> bool:
-    """Whether ``controller`` can run compiled: the model controller, on any terrain."""
-    return isinstance(controller, ModelController)
+    """Whether ``controller`` can run compiled: the model controller, on any terrain.
+
+    A subclass that overrides a method of the tick (:data:`_TICK_METHODS`) keeps the Python
+    loop, so its own code runs.
+    """
+    return isinstance(controller, ModelController) and all(
+        getattr(type(controller), name) is getattr(ModelController, name) for name in _TICK_METHODS
+    )
 
 
 class CompiledLoop:
