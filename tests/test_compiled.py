@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from quadsim.control import compiled
+from quadsim.control import compiled, kernels
 from quadsim.control.model_controller import ModelController
 from quadsim.run import RunSpec, prepare, simulate
 from quadsim.sim import ARRAY_FIELDS, DRIVE_FIELDS, SensorLayout
@@ -95,7 +95,7 @@ def test_the_c_call_of_daqp_solves_as_its_python_wrapper_on_a_runs_qps() -> None
             x, _, flag, _ = daqp.solve(qp.h, qp.g, qp.constraints, qp.upper, qp.lower, qp.sense)
             problem, result = call.addresses
             compiled.DAQP_QUADPROG(result, problem, None)
-            assert call.result_i32[compiled.QP_EXITFLAG] == flag
+            assert call.result_i32[kernels.QP_EXITFLAG] == flag
             np.testing.assert_array_equal(call.x, x)
             solved += flag == 1
             mujoco.mj_step2(model, data)

@@ -342,7 +342,7 @@ def test_qp_failures_are_counted_in_the_summary_and_warned(
     """
     import ctypes
 
-    from quadsim.control import balance, compiled
+    from quadsim.control import balance, compiled, kernels
 
     calls = {"n": 0}
     if loop == "compiled":
@@ -353,7 +353,7 @@ def test_qp_failures_are_counted_in_the_summary_and_warned(
             real_c(result, problem, settings)
             calls["n"] += 1
             if calls["n"] % 200 == 0:
-                ctypes.c_int.from_address(result + 4 * compiled.QP_EXITFLAG).value = -1
+                ctypes.c_int.from_address(result + 4 * kernels.QP_EXITFLAG).value = -1
 
         monkeypatch.setattr(compiled, "DAQP_QUADPROG", flaky_c)
     else:
@@ -382,7 +382,7 @@ def test_too_many_qp_failures_end_the_compiled_run_with_the_solvers_message(
     """More than balance.MAX_FAILURES failed solves stop the run where they happened."""
     import ctypes
 
-    from quadsim.control import balance, compiled
+    from quadsim.control import balance, compiled, kernels
 
     real_c = compiled.DAQP_QUADPROG
     calls = {"n": 0}
@@ -392,7 +392,7 @@ def test_too_many_qp_failures_end_the_compiled_run_with_the_solvers_message(
         real_c(result, problem, settings)
         calls["n"] += 1
         if calls["n"] > 400:  # from t = 0.3 s on
-            ctypes.c_int.from_address(result + 4 * compiled.QP_EXITFLAG).value = -3
+            ctypes.c_int.from_address(result + 4 * kernels.QP_EXITFLAG).value = -3
 
     monkeypatch.setattr(compiled, "DAQP_QUADPROG", failing)
     with pytest.raises(SimulationError, match=r"failed 51 times \(DAQP exit flag -3\)") as err:

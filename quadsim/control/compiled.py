@@ -2,10 +2,12 @@
 
 The Python loop of :func:`quadsim.control.loop.run` pays for every tick a dozen Python calls
 (``mj_step1``, the controller's three kernels, DAQP's wrapper, ``mj_step2``, the held steps,
-the copies into the record), 50-60 us a tick against MuJoCo's ~55 us of stepping at 500 Hz
-(issue #21). Here one compiled call runs a whole chunk: MuJoCo's ``mj_step1`` / ``mj_step2`` /
-``mj_step`` and DAQP's ``daqp_quadprog`` are called through their C entry points (ctypes
-function pointers, called from Numba without the interpreter), the tick's kernels are the
+the copies into the record): about 75 us a tick under cProfile against MuJoCo's 50 us of
+stepping at 500 Hz (issue #21, docs/performance.md). Here one compiled call
+(``kernels.run_ticks``, which :class:`CompiledLoop` drives) runs a whole chunk: MuJoCo's
+``mj_step1`` / ``mj_step2`` / ``mj_step`` and DAQP's ``daqp_quadprog`` are called through
+their C entry points (ctypes function pointers, called from Numba without the interpreter),
+the tick's kernels are the
 very :mod:`quadsim.control.kernels` the Python tick calls, and the sensors are copied into
 the record's buffers. Python is entered only where the controller needs it: a leg lifting
 off (its swing plan: path, inverse kinematics, eq. 9 tables) returns to Python, which plans
@@ -24,16 +26,14 @@ controller keeps the Python loop.
 from __future__ import annotations
 
 import ctypes
-import math
 from pathlib import Path
 
 import daqp
 import mujoco
 import numpy as np
-from numba import njit
 
-from quadsim.control import kernels
 from quadsim.control.balance import MAX_FAILURES, REGULARISATION, SMOOTHING, too_many_failures
+from quadsim.control.kernels import DIVERGED, LANDED, LIFT, QP_FAILED, run_ticks
 from quadsim.control.model_controller import (
     FRICTION_SPEED,
     GROUND_FILTER,
@@ -41,14 +41,6 @@ from quadsim.control.model_controller import (
     ModelController,
 )
 from quadsim.params import GRAVITY
-
-DONE, LIFT, DIVERGED, QP_FAILED, LANDED = 0, 1, 2, 3, 4
-"""Why :func:`run_ticks` returned: the span is done, a leg lifts off (plan it, then resume),
-the accelerations became non-finite, the stance QP failed more than ``balance.MAX_FAILURES``
-times, a foot touched down on a terrain (turn its friction pyramid, then resume)."""
-QP_EXITFLAG = 8
-"""Index of ``DAQPResult.exitflag`` in the result buffer read as int32 (after two pointers
-and two doubles)."""
 
 
 def _c_function(lib: ctypes.CDLL, name: str, nargs: int) -> ctypes._CFuncPtr:
@@ -116,174 +108,6 @@ class QPCall:
     def addresses(self) -> tuple[int, int]:
         """(problem, result) addresses for :func:`run_ticks`."""
         return self.problem.ctypes.data, self.result.ctypes.data
-
-
-@njit(cache=True, nogil=True)
-def run_ticks(
-    step, step1, step2, quadprog, m, d, qp_problem, qp_result,
-    k, stop, start, t_offset, sub, dt, stage, record,
-    cmd_v, cmd_a, stepping_at, z_ref, vz_ref, az_ref, planned,
-    sensordata, qpos, qvel, qacc, xmat, subtree_com, site_xpos, cdof, ctrl, act_state,
-    xfrc, push_tick, push_force,
-    touch_adr, sites, v_avg, v_alpha, pf, touch, state, t_lift, t_lo, t_contact, t_seek, p1,
-    flight, period, ramp, contact_force, tolerance, stance, scale, lifting, start_time,
-    offsets, phase,
-    table, touchdown_speed, ref, trunk, r_des, p_ref, cmd, ctl_dt, pos_limit, sway_state,
-    gains, mass, gravity, inertia, hips, leg_mass, wrench_out, weight, regularisation,
-    smoothing, f, force_min, force_max, qp_a, qp_h, qp_g, upper, lower, sense,
-    sway_amp, mid_swing, signs,
-    stance_half, neutral, foothold_k, foothold_max, foot_radius, footholds_out,
-    shift, jac, kp_s, kd_s, dof, limit, tau, foot_ref, with_compensation, damping, friction,
-    friction_speed, jac_roots, jac_chains, jac_len,
-    actuators, drives, inv_ratio, u_max, hot, thermal, temp_adr, ambient, alpha, base,
-    drive_cmd, drive_temp,
-    sens, tick_stance, tick_phase, tick_foot, tick_cmd, tick_temp, qp_x, qp_flags, qp_status,
-    on_terrain, tp, field, ground, was_stance, front, span, filter_time, level, tilt, rates,
-    z_ref_flat, edge_side,
-):  # fmt: skip
-    """Step from step ``k`` to ``stop`` with the model controller, a tick every ``sub`` steps.
-
-    Mirrors :meth:`ModelController.compute` and the loop of :func:`quadsim.control.loop.run`
-    (and its settling when ``record`` is False; the time of step k is ``(k + t_offset) dt``).
-    ``stage``: 0 a new tick; 1 its step1 and ground following ran (a touchdown's friction
-    pyramid was turned in Python); 2 its ``tick_front`` ran too (a lift-off was planned).
-    ``qp_status`` holds (failures, last exit flag, the first failure's step index, valid once
-    a failure is counted). Returns (the step reached, the tick's index in the span, why:
-    DONE, LIFT, LANDED, DIVERGED, QP_FAILED, the legs lifting off).
-    """
-    while k < stop:
-        tick = (k - start) // sub
-        t = (k + t_offset) * dt
-        stepping = stepping_at[tick] if planned else t >= start_time
-        if stage == 0:
-            step1(m, d)
-            cmd[0] = cmd_v[tick]
-            cmd[1] = cmd_a[tick]
-            if planned:
-                p_ref[2] = z_ref[tick]
-                cmd[2] = vz_ref[tick]
-                cmd[3] = az_ref[tick]
-            else:
-                cmd[2] = 0.0
-                cmd[3] = 0.0
-            stage = 1
-            if on_terrain:
-                for i in range(4):
-                    for a in range(3):
-                        pf[i, a] = site_xpos[sites[i], a]
-                if not planned:
-                    p_ref[2] = z_ref_flat
-                landed = kernels.follow_ground(
-                    tp, field, qpos, xmat[trunk].reshape(3, 3), hips, ground, stance,
-                    was_stance, pf, footholds_out, foot_radius, front, span, filter_time,
-                    ctl_dt, level, tilt, p_ref, r_des, rates,
-                )  # fmt: skip
-                if landed:
-                    return k, tick, LANDED, 0
-        if stage == 1:
-            if on_terrain:
-                cmd[2] += rates[0]
-                cmd[3] += rates[1]
-            n_lift = kernels.tick_front(
-                t, sensordata, touch_adr, site_xpos, sites, qvel, v_avg, v_alpha, pf, touch,
-                state, t_lift, t_lo, t_contact, t_seek, p1, flight, period, ramp,
-                contact_force, tolerance, stance, scale, lifting, stepping, start_time,
-                offsets, phase,
-            )  # fmt: skip
-            stage = 2
-            if n_lift > 0:
-                return k, tick, LIFT, n_lift
-        stage = 0
-        if sway_amp > 0 and t >= start_time:
-            kernels.sway(
-                phase, mid_swing, period, sway_amp, signs, xmat[trunk].reshape(3, 3), sway_state
-            )
-        kernels.tick_middle(
-            t, table, t_lo, flight, state, t_seek, p1, touchdown_speed, ref, qpos, qvel, xmat,
-            subtree_com, trunk, r_des, p_ref, cmd, ctl_dt, pos_limit, sway_state, gains, mass,
-            gravity, inertia, stance, hips, leg_mass, wrench_out, pf, weight, regularisation,
-            smoothing, f, scale, force_min, force_max, qp_a, qp_h, qp_g, upper, lower, sense,
-        )  # fmt: skip
-        quadprog(qp_result, qp_problem, 0)
-        exitflag = qp_flags[QP_EXITFLAG]
-        if exitflag < 1:
-            # ForceQP.solve_prepared: keep the last forces; too many failures end the run.
-            if qp_status[0] == 0:
-                qp_status[2] = k + t_offset
-            qp_status[0] += 1
-            qp_status[1] = exitflag
-            if qp_status[0] > MAX_FAILURES:
-                return k, tick, QP_FAILED, 0
-        else:
-            for i in range(f.shape[0]):
-                f[i] = qp_x[i]
-        if on_terrain:
-            kernels.footholds(
-                qpos[0:3], math.atan2(xmat[trunk, 3], xmat[trunk, 0]), v_avg, cmd[0], t, t_lo,
-                flight, stance_half, neutral, foothold_k, foothold_max, foot_radius,
-                footholds_out,
-            )  # fmt: skip
-            kernels.on_ground(tp, field, footholds_out, edge_side, foot_radius)
-        flat = not on_terrain
-        kernels.tick_back(
-            t, flat, qpos, xmat, trunk, v_avg, cmd[0], t_lo, flight, stance_half,
-            neutral, foothold_k, foothold_max, foot_radius, footholds_out, p1, flat, shift,
-            jac, qvel, pf, ref, kp_s, kd_s, stance, f, dof, limit, tau, foot_ref,
-            with_compensation, damping, friction, friction_speed, cdof, subtree_com,
-            site_xpos, sites, jac_roots, jac_chains, jac_len,
-        )  # fmt: skip
-        if drives:
-            # quadsim.drives.dcmotor.Driver: the current command, clamped, R(T)/R-compensated.
-            for j in range(tau.shape[0]):
-                u = tau[j] * inv_ratio[j]
-                if u < -u_max[j]:
-                    u = -u_max[j]
-                elif u > u_max[j]:
-                    u = u_max[j]
-                drive_cmd[j] = u
-                ctrl[actuators[j]] = u
-            if hot:
-                for i in range(thermal.shape[0]):
-                    rise = act_state[temp_adr[i]]
-                    drive_temp[i] = ambient[i] + rise
-                    j = thermal[i]
-                    ctrl[actuators[j]] = drive_cmd[j] * (base[i] + alpha[i] * rise)
-        else:
-            for j in range(tau.shape[0]):
-                ctrl[actuators[j]] = tau[j]
-        if record and push_tick >= 0:
-            if (k + t_offset) // sub == push_tick:
-                for a in range(3):
-                    xfrc[trunk, a] = push_force[a]
-            elif (k + t_offset) // sub == push_tick + 1:
-                for a in range(3):
-                    xfrc[trunk, a] = 0.0
-        step2(m, d)
-        row = k - start
-        if record:
-            sens[row] = sensordata
-            tick_stance[tick] = stance
-            tick_phase[tick] = phase
-            tick_foot[tick] = foot_ref
-            if drives:
-                tick_cmd[tick] = drive_cmd
-                if hot:
-                    for i in range(thermal.shape[0]):
-                        tick_temp[tick, thermal[i]] = drive_temp[i]
-        k += 1
-        more = min(sub - 1, stop - k)
-        for _ in range(more):
-            step(m, d)
-            row += 1
-            if record:
-                sens[row] = sensordata
-        k += more
-        total = 0.0
-        for i in range(qacc.shape[0]):
-            total += qacc[i]
-        if not math.isfinite(total):
-            return k, tick + 1, DIVERGED, 0
-    return k, (k - start + sub - 1) // sub, DONE, 0
 
 
 def _f64(a: np.ndarray) -> np.ndarray:
@@ -375,7 +199,7 @@ class CompiledLoop:
             tp, field = c._tp, c._field
         self.ground = (c.terrain is not None, tp, field, c.ground, c._was_stance,
                        np.ascontiguousarray(c._front), c._span, GROUND_FILTER, c.level,
-                       c.tilt, c._rates, c.z_ref, c.edge_side)  # fmt: skip
+                       c.tilt, c._rates, c.z_ref, c.edge_side, MAX_FAILURES)  # fmt: skip
         self.driver = driver
         b = buffers
         self.tail = (_i64(actuators), *drive, b["sens"], b["stance"], b["phase"], b["foot"],
