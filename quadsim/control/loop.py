@@ -110,14 +110,15 @@ def _settle(
     dt = float(model.opt.timestep)
     if fast is not None:
         fast.advance(0, n, t_offset=-n, record=False)
-    for k in range(n if fast is None else 0):
-        if k % sub == 0:
-            mujoco.mj_step1(model, data)
-            tau = controller.compute((k - n) * dt, data)
-            data.ctrl[act] = tau if command is None else command(tau)
-            mujoco.mj_step2(model, data)
-        else:
-            mujoco.mj_step(model, data)
+    else:
+        for k in range(n):
+            if k % sub == 0:
+                mujoco.mj_step1(model, data)
+                tau = controller.compute((k - n) * dt, data)
+                data.ctrl[act] = tau if command is None else command(tau)
+                mujoco.mj_step2(model, data)
+            else:
+                mujoco.mj_step(model, data)
     if not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
         raise SimulationError(
             f"the robot did not settle on its feet in the {settle:g} s before t = 0: the "
