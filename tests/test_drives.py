@@ -214,7 +214,9 @@ def test_pareto_front_dominates_every_sample():
         assert np.any((front[:, 0] >= wi) & (front[:, 1] >= ti))
 
 
-@pytest.mark.parametrize("case", ["smooth", "ties", "one speed", "few"])
+@pytest.mark.parametrize(
+    "case", ["smooth", "ties", "one speed", "few", "an infinite speed", "tiny span"]
+)
 def test_pareto_front_is_the_sorted_definitions_with_the_speed_bins(case):
     """The binned prefilter (issue #21) keeps exactly the front of the plain sort."""
     rng = np.random.default_rng(4)
@@ -224,6 +226,11 @@ def test_pareto_front_is_the_sorted_definitions_with_the_speed_bins(case):
         w, tau = np.round(w, 1), np.round(tau, 1)
     elif case == "one speed":
         w[:] = -2.0
+    elif case == "an infinite speed":
+        w[7] = np.inf
+    elif case == "tiny span":  # 256 / span overflows
+        w[:] = 0.0
+        w[::2] = 5e-324
     a, t = np.abs(w), np.abs(tau)
     order = np.lexsort((-t, -a))  # the definition: fastest first, then highest torque
     running = np.concatenate(([-1.0], np.maximum.accumulate(t[order])[:-1]))

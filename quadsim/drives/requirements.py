@@ -190,9 +190,11 @@ def pareto_front(speed: np.ndarray, torque: np.ndarray) -> tuple[tuple[float, fl
         # whose torque does not beat every higher bin's maximum is off the front. The sort
         # below then sees a few hundred samples instead of a whole run's (a sizing sorts
         # some 500 series: 3.4 s -> a few ms); the front and its order are the same.
-        span = w.max() - w.min()
-        if span > 0:
-            b = np.minimum(((w - w.min()) * (PARETO_BINS / span)).astype(np.int64), PARETO_BINS - 1)
+        span = float(w.max() - w.min())
+        # An infinite speed, or a span so small its scale overflows, takes the plain sort.
+        scale = PARETO_BINS / span if 0.0 < span < np.inf else np.inf
+        if scale < np.inf:
+            b = np.minimum(((w - w.min()) * scale).astype(np.int64), PARETO_BINS - 1)
             top = np.full(PARETO_BINS, -1.0)
             np.maximum.at(top, b, t)
             higher = np.append(np.maximum.accumulate(top[::-1])[::-1][1:], -1.0)
