@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
+import re
+import subprocess
+import sys
 from pathlib import Path
 
 import daqp
@@ -10,7 +13,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from quadsim.control import compiled, kernels
+from quadsim.control import compiled, kernels, loop
 from quadsim.control.model_controller import ModelController
 from quadsim.run import RunSpec, prepare, simulate
 from quadsim.sim import ARRAY_FIELDS, DRIVE_FIELDS, SensorLayout
@@ -125,6 +128,102 @@ def test_every_chunk_reaches_the_consumer_before_the_run_returns() -> None:
     seen = []
     rec = simulate(prep, on_chunk=lambda chunk: seen.append(len(chunk)))
     assert sum(seen) == len(rec) and len(seen) == 3
+
+
+def test_no_chunk_reaches_the_consumer_after_its_error() -> None:
+    """A failed write is the last: the logs have no gap after it, and it is raised once."""
+    for _ in range(20):
+        seen: list[int] = []
+
+        def consumer(chunk: int, seen: list[int] = seen) -> None:
+            seen.append(chunk)
+            if chunk == 1:
+                raise OSError("disk full")
+
+        handoff = loop._Handoff(consumer)
+        raised = 0
+        for i in range(6):
+            try:
+                handoff(i)
+            except OSError:
+                raised += 1
+        try:
+            handoff.close(raise_error=raised == 0)
+        except OSError:
+            raised += 1
+        assert seen == [0, 1] and raised == 1
+
+
+def test_the_consumers_error_is_raised_inside_a_callers_except_block() -> None:
+    def consumer(chunk: int) -> None:
+        raise OSError("disk full")
+
+    try:
+        raise KeyError("the caller's own, handled")
+    except KeyError:
+        handoff = loop._Handoff(consumer)
+        handoff(0)
+        with pytest.raises(OSError, match="disk full"):
+            handoff.close()
+
+
+def test_the_switch_interval_is_restored_unless_changed_meanwhile() -> None:
+    before = sys.getswitchinterval()
+    try:
+        handoff = loop._Handoff(lambda chunk: None)
+        assert sys.getswitchinterval() <= 5e-4
+        handoff.close()
+        assert sys.getswitchinterval() == before
+        handoff = loop._Handoff(lambda chunk: None)
+        sys.setswitchinterval(0.002)  # someone else's choice, kept
+        handoff.close()
+        assert sys.getswitchinterval() == 0.002
+    finally:
+        sys.setswitchinterval(before)
+
+
+def test_mujoco_refusing_the_model_raises_before_the_compiled_loop() -> None:
+    """A configuration error is raised through the bindings, as the Python loop raises it."""
+    prep = prepare(RunSpec(gait="trot", duration=1.0))
+    model = dataclasses.replace(prep).model
+    model.opt.integrator = 99
+    with pytest.raises(mujoco.FatalError, match="invalid integrator"):
+        simulate(prep)
+
+
+_FATAL_MID_RUN = """
+import sys
+from quadsim.control import compiled
+advance = compiled.CompiledLoop.advance
+def broken(self, start, stop, **kw):
+    if start > 0:  # after the checks and the settling: MuJoCo's mju_error at the next step
+        self.model.opt.integrator = 99
+    return advance(self, start, stop, **kw)
+compiled.CompiledLoop.advance = broken
+from quadsim.commands import main
+sys.exit(main(["run", "--duration", "3", "--out", sys.argv[1], "--quiet"]))
+"""
+
+
+def test_a_fatal_error_inside_the_compiled_loop_says_where_and_leaves_no_complete_file(
+    tmp_path: Path,
+) -> None:
+    out = tmp_path / "run"
+    done = subprocess.run(
+        [sys.executable, "-c", _FATAL_MID_RUN, str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=tmp_path,
+    )
+    assert done.returncode == 1, done.stderr
+    # The step that failed: the first held step of the second chunk's first tick.
+    assert re.search(r"fatal error in the compiled loop at t = 1\.000\d s", done.stderr), (
+        done.stderr
+    )
+    assert "invalid integrator" in done.stderr
+    names = sorted(p.name for p in out.iterdir())
+    assert names and all(n.endswith(".partial") for n in names), names
 
 
 def test_the_c_entry_points_are_the_loaded_libraries() -> None:

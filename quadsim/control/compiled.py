@@ -26,6 +26,9 @@ controller keeps the Python loop.
 from __future__ import annotations
 
 import ctypes
+import os
+import sys
+import threading
 from pathlib import Path
 
 import daqp
@@ -64,6 +67,34 @@ MJ_STEP = _c_function(_MJ, "mj_step", 2)
 MJ_STEP1 = _c_function(_MJ, "mj_step1", 2)
 MJ_STEP2 = _c_function(_MJ, "mj_step2", 2)
 DAQP_QUADPROG = _c_function(ctypes.CDLL(daqp.__file__), "daqp_quadprog", 3)
+
+# MuJoCo's fatal errors (mju_error) become mujoco.FatalError only inside the bindings' own
+# calls; called from compiled code, MuJoCo's default handler would exit the process saying
+# nothing of the run. The handler below cannot raise through compiled code either (MuJoCo
+# expects it not to return), so it says where the run was and exits.
+_ERROR_HANDLER = ctypes.CFUNCTYPE(None, ctypes.c_char_p)
+_MJU_USER_ERROR = ctypes.c_void_p.in_dll(_MJ, "mju_user_error")
+_stepping = threading.local()
+
+
+@_ERROR_HANDLER
+def _fatal_error(message: bytes) -> None:  # pragma: no cover - runs in a child process
+    data = getattr(_stepping, "data", None)
+    where = f" at t = {data.time:.4f} s" if data is not None else ""
+    sys.stderr.write(
+        f"quadsim: MuJoCo stopped with a fatal error in the compiled loop{where}: "
+        f"{message.decode(errors='replace')}\n"
+        "quadsim: a fatal error cannot be raised through compiled code: the process exits "
+        "(status 1) and the run's files keep their .partial names\n"
+    )
+    sys.stderr.flush()
+    os._exit(1)
+
+
+def _install_error_handler() -> None:
+    """Point ``mju_user_error`` at :func:`_fatal_error`, unless someone set a handler."""
+    if _MJU_USER_ERROR.value is None:
+        _MJU_USER_ERROR.value = ctypes.cast(_fatal_error, ctypes.c_void_p).value
 
 
 class QPCall:
@@ -155,6 +186,13 @@ class CompiledLoop:
     ) -> None:
         c = controller
         qp = c.qp
+        # A configuration MuJoCo refuses (an invalid integrator, a model too large for its
+        # memory) raises FatalError here, through the bindings, as in the Python loop; a copy
+        # is stepped, so the run itself is untouched.
+        probe = mujoco.MjData(model)
+        mujoco.mj_copyData(probe, model, data)
+        mujoco.mj_step(model, probe)
+        _install_error_handler()
         self.model, self.data, self.controller, self.sub = model, data, c, sub
         self.dt = float(model.opt.timestep)
         self.trunk = c.trunk
@@ -244,6 +282,7 @@ class CompiledLoop:
         self.qp_call.refresh()
         problem, result = self.qp_call.addresses
         k, stage = start, 0
+        _stepping.data = data
         try:
             while True:
                 k, tick, why, n_lift = run_ticks(
@@ -265,6 +304,7 @@ class CompiledLoop:
                 else:
                     break
         finally:  # also when a swing plan raised: the run's record and meta stay true
+            _stepping.data = None
             self._sync()
         if why == QP_FAILED:
             raise too_many_failures(int(self.qp_status[0]), int(self.qp_status[1]))

@@ -178,7 +178,10 @@ def run(
       initial_qpos: Initial generalised positions (default: the ``home`` keyframe).
       record_every: Keep every k-th step (1: every step).
       chunk_seconds: Simulated time between divergence checks and ``on_chunk`` calls [s].
-      on_chunk: Called with each chunk's record as soon as it is simulated.
+      on_chunk: Called with each chunk's record as soon as it is simulated. Beside the
+        compiled loop it runs on a thread of its own while the next chunk steps (it must not
+        read the controller or the data): its error stops the run at the next chunk's
+        hand-over, and the run returns only after its last call.
       check_fall: Stop when the trunk falls to the ground.
       push: (time [s], impulse on the trunk, world frame (3,) [N s]): applied as a constant
         force over the control tick that starts at that time.
@@ -267,6 +270,7 @@ def run(
     # its own beside it, as the servo mode's rollout thread lets it (docs/performance.md).
     handoff = _Handoff(on_chunk) if fast is not None and on_chunk is not None else None
     emit = on_chunk if handoff is None else handoff
+    finished = False
     try:
         for start in range(0, nstep, per_chunk):
             stop = min(nstep, start + per_chunk)
@@ -375,9 +379,10 @@ def run(
                 out["winding_temp"][k0:k1] = tick_temp[ticks]
             filled = k1
             emit_chunk(emit, out, slice(k0, k1), dt, gait, failure)
+        finished = True
     finally:
         if handoff is not None:
-            handoff.close()
+            handoff.close(raise_error=finished)
     meta = run_meta(model, gait, nstep, record_every) | {
         "control_rate_hz": 1.0 / (sub * dt),
         "settle_s": settle_steps(model, settle, sub) * dt,
@@ -390,46 +395,67 @@ def run(
 class _Handoff:
     """Calls ``on_chunk`` on a thread of its own, in order, while the loop steps on.
 
-    At most two chunks wait. An error of ``on_chunk`` is raised by the next hand-over or by
-    :meth:`close`; the interpreter's switch interval is lowered while the thread runs, or the
-    loop would wait up to 5 ms for the GIL each time it returns from compiled code.
+    At most two chunks wait. After an error of ``on_chunk`` no later chunk reaches it; the
+    error is raised by the next hand-over or by :meth:`close`. The interpreter's switch
+    interval is lowered while the thread runs, or the loop would wait up to 5 ms for the GIL
+    each time it returns from compiled code.
     """
 
     def __init__(self, on_chunk: Callable[[Record], None]) -> None:
         self._on_chunk = on_chunk
         self._queue: queue.Queue[Record | None] = queue.Queue(maxsize=2)
         self._error: BaseException | None = None
+        self._raised = False
+        self._cancel = threading.Event()
         self._switch = sys.getswitchinterval()
-        sys.setswitchinterval(min(self._switch, 5e-4))
+        self._set = min(self._switch, 5e-4)
+        sys.setswitchinterval(self._set)
         self._thread = threading.Thread(target=self._work, name="quadsim-chunks", daemon=True)
         self._thread.start()
 
     def _work(self) -> None:
         while (chunk := self._queue.get()) is not None:
-            if self._error is None:
+            if self._error is None and not self._cancel.is_set():
                 try:
                     self._on_chunk(chunk)
                 except BaseException as exc:  # handed to the loop's thread
                     self._error = exc
 
     def _raise(self) -> None:
-        if self._error is not None:
-            error, self._error = self._error, None
-            raise error
+        if self._error is not None and not self._raised:
+            self._raised = True
+            raise self._error
 
     def __call__(self, chunk: Record) -> None:
         self._raise()
         self._queue.put(chunk)
 
-    def close(self) -> None:
-        """Wait for every chunk handed over; raise the consumer's error, if any.
+    def close(self, raise_error: bool = True) -> None:
+        """Wait for every chunk handed over; raise the consumer's error if ``raise_error``.
 
-        Within an exception (the run failed) the run's error is the one that propagates.
+        ``raise_error`` is False when the run already failed: its error is the one that
+        propagates. Interrupted while it waits (Ctrl-C), the chunks still waiting are dropped
+        and the one being written finishes, so the consumer's files are never written from
+        two threads.
         """
-        self._queue.put(None)
-        self._thread.join()
-        sys.setswitchinterval(self._switch)
-        if sys.exc_info()[1] is None:
+        try:
+            self._queue.put(None)
+            self._thread.join()
+        except BaseException:
+            self._cancel.set()
+            while True:
+                try:
+                    self._queue.get_nowait()
+                except queue.Empty:
+                    break
+            self._queue.put(None)
+            self._thread.join()
+            raise
+        finally:
+            # Only if nobody changed it since (another run in another thread, say).
+            if sys.getswitchinterval() == self._set:
+                sys.setswitchinterval(self._switch)
+        if raise_error:
             self._raise()
 
 
