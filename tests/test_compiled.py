@@ -280,3 +280,25 @@ def test_a_subclass_that_changes_the_tick_keeps_the_python_loop() -> None:
     ctl = Counting(prep.gait)
     rec = loop.run(prep.model, ctl, prep.gait, 1.0)
     assert calls["n"] == 250 + 500 and len(rec) == 2000
+
+
+def test_a_controller_with_its_own_qp_or_command_keeps_the_python_loop() -> None:
+    """The compiled loop calls DAQP itself and reads a chunk's commands ahead."""
+    from quadsim.control.balance import ForceQP
+    from quadsim.control.command import SpeedCommand
+
+    class OwnQP(ForceQP):
+        pass
+
+    class OwnCommand(SpeedCommand):
+        pass
+
+    prep = prepare(RunSpec(gait="trot", duration=1.0))
+    ctl = ModelController(prep.gait)
+    ctl.qp = OwnQP(0.5, ctl.config.force_min, ctl.config.force_max)
+    assert not compiled.supports(ctl)
+    ctl = ModelController(prep.gait, command=OwnCommand((0.0, 1.0), (0.0, 0.2)))
+    assert not compiled.supports(ctl)
+    assert compiled.supports(
+        ModelController(prep.gait, command=SpeedCommand((0.0, 1.0), (0.0, 0.2)))
+    )

@@ -35,7 +35,14 @@ import daqp
 import mujoco
 import numpy as np
 
-from quadsim.control.balance import MAX_FAILURES, REGULARISATION, SMOOTHING, too_many_failures
+from quadsim.control.balance import (
+    MAX_FAILURES,
+    REGULARISATION,
+    SMOOTHING,
+    ForceQP,
+    too_many_failures,
+)
+from quadsim.control.command import SpeedCommand
 from quadsim.control.kernels import DIVERGED, LANDED, LIFT, QP_FAILED, run_ticks
 from quadsim.control.model_controller import (
     FRICTION_SPEED,
@@ -57,23 +64,29 @@ def _mujoco_library() -> ctypes.CDLL:
     """The libmujoco the bindings loaded (dlopen of the same file returns the same library)."""
     folder = Path(mujoco.__file__).parent
     paths = sorted(folder.glob("libmujoco.so*")) + sorted(folder.glob("libmujoco*.dylib"))
-    if not paths:  # pragma: no cover - every wheel ships it beside the bindings
-        raise ImportError(f"libmujoco not found beside {mujoco.__file__}")
+    if not paths:
+        raise OSError(f"no libmujoco.so or .dylib beside {mujoco.__file__}")
     return ctypes.CDLL(str(paths[0]))
 
 
-_MJ = _mujoco_library()
-MJ_STEP = _c_function(_MJ, "mj_step", 2)
-MJ_STEP1 = _c_function(_MJ, "mj_step1", 2)
-MJ_STEP2 = _c_function(_MJ, "mj_step2", 2)
-DAQP_QUADPROG = _c_function(ctypes.CDLL(daqp.__file__), "daqp_quadprog", 3)
+try:
+    _MJ = _mujoco_library()
+    MJ_STEP = _c_function(_MJ, "mj_step", 2)
+    MJ_STEP1 = _c_function(_MJ, "mj_step1", 2)
+    MJ_STEP2 = _c_function(_MJ, "mj_step2", 2)
+    DAQP_QUADPROG = _c_function(ctypes.CDLL(daqp.__file__), "daqp_quadprog", 3)
+    _MJU_USER_ERROR = ctypes.c_void_p.in_dll(_MJ, "mju_user_error")
+    _MJ_ERROR: str | None = None
+except (OSError, AttributeError) as exc:  # pragma: no cover - Linux and macOS wheels have them
+    # Where the C entry points cannot be found (another platform's library names), every run
+    # takes the Python loop: slower, the same numbers.
+    _MJ_ERROR = str(exc)
 
 # MuJoCo's fatal errors (mju_error) become mujoco.FatalError only inside the bindings' own
 # calls; called from compiled code, MuJoCo's default handler would exit the process saying
 # nothing of the run. The handler below cannot raise through compiled code either (MuJoCo
 # expects it not to return), so it says where the run was and exits.
 _ERROR_HANDLER = ctypes.CFUNCTYPE(None, ctypes.c_char_p)
-_MJU_USER_ERROR = ctypes.c_void_p.in_dll(_MJ, "mju_user_error")
 _stepping = threading.local()
 
 
@@ -158,11 +171,20 @@ _TICK_METHODS = (
 def supports(controller: object) -> bool:
     """Whether ``controller`` can run compiled: the model controller, on any terrain.
 
-    A subclass that overrides a method of the tick (:data:`_TICK_METHODS`) keeps the Python
-    loop, so its own code runs.
+    A subclass that overrides a method of the tick (:data:`_TICK_METHODS`), or a controller
+    given its own stance QP or speed command (the loop solves DAQP's problem itself and reads
+    a chunk's commands ahead), keeps the Python loop, so its own code runs.
     """
-    return isinstance(controller, ModelController) and all(
-        getattr(type(controller), name) is getattr(ModelController, name) for name in _TICK_METHODS
+    return (
+        _MJ_ERROR is None
+        and isinstance(controller, ModelController)
+        and all(
+            getattr(type(controller), name) is getattr(ModelController, name)
+            for name in _TICK_METHODS
+        )
+        # reset() makes the QP: before it there is none yet
+        and type(getattr(controller, "qp", None)) in (ForceQP, type(None))
+        and type(controller.command) is SpeedCommand
     )
 
 
