@@ -81,6 +81,11 @@ class RunResult:
     """Files written, by kind ('mcap', 'rrd', 'summary')."""
     wall_s: dict[str, float] = field(default_factory=dict)
     """Wall time per stage [s]."""
+    cpu_s: float = 0.0
+    """CPU time of the process, every thread, from the first step to the end of the run [s].
+
+    Over the wall time it tells how many cores the run kept busy (``quadsim bench``).
+    """
 
 
 def prepare_output(out_dir: Path, name: str, overwrite: bool, reusable: bool) -> None:
@@ -311,7 +316,7 @@ def run(spec: RunSpec, on_chunk: Callable[[sim.Record], None] | None = None) -> 
             on_chunk(chunk)
         bar.update(float(chunk.time[-1] + chunk.timestep))
 
-    t_sim = time.perf_counter()
+    t_sim, cpu0 = time.perf_counter(), time.process_time()
     try:
         record = simulate(prep, on_chunk=chunk_done)
         wall["simulate"] = time.perf_counter() - t_sim
@@ -336,7 +341,8 @@ def run(spec: RunSpec, on_chunk: Callable[[sim.Record], None] | None = None) -> 
     tmp.replace(summary_path)
     paths["summary"] = summary_path
     wall["summary"] += time.perf_counter() - t
-    return RunResult(record=record, summary=summ, paths=paths, wall_s=wall)
+    cpu = time.process_time() - cpu0
+    return RunResult(record=record, summary=summ, paths=paths, wall_s=wall, cpu_s=cpu)
 
 
 ROBOT_FOLDER = "robot"

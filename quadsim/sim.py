@@ -670,10 +670,13 @@ def run(
             prepared[i] = controls(*bounds[i])
             stepper.feed(prepared[i][0])
 
-    for i in range(LOOKAHEAD):
-        prepare(i)
+    # Stepping starts as soon as the first chunk's controls exist; the next ones are
+    # prepared meanwhile (the setpoints of a 1 s chunk take ~7 ms).
+    prepare(0)
     stepper.start()
     try:
+        for i in range(1, LOOKAHEAD):
+            prepare(i)
         for i, (start, stop) in enumerate(bounds):
             prepare(i + LOOKAHEAD)
             state, sensor, warned = stepper.result()

@@ -167,6 +167,19 @@ def test_bench_prints_its_figures(load_script, capsys):
     # Every mode with and without logs; a run steps the same controls as raw stepping and
     # does more: it cannot beat it.
     assert len(ratios) == 4 and min(ratios.values()) > 1.0, ratios
+    floors = {}
+    for line in lines:
+        m = re.match(
+            r"(model|servo): (with both logs|without logs): CPU time (\d+\.\d+) s .*no less "
+            r"than (\d+\.\d+)x raw stepping",
+            line,
+        )
+        if m:
+            assert float(m.group(3)) > 0.0, line
+            floors[m.group(1), m.group(2)] = float(m.group(4))
+    # A run's wall time is at least its CPU time spread over the cores (the same interval).
+    assert floors.keys() == ratios.keys()
+    assert all(floors[k] <= ratios[k] + 0.01 for k in ratios), (floors, ratios)
     assert any("real-time factor" in line for line in lines)
     assert any(line.startswith("  file mcap:") for line in lines)
     verdicts = [line for line in lines if "; target <=" in line]
@@ -175,7 +188,9 @@ def test_bench_prints_its_figures(load_script, capsys):
     drives = [line for line in verdicts if line.startswith("drives in the loop")]
     assert len(drives) == 2 and all("x the same run with ideal motors" in d for d in drives)
     assert all(line.endswith(("PASS", "FAIL", "BUSY")) for line in verdicts)
-    for bad, name in ((["--duration", "0.5"], "--duration"), (["--rounds", "0"], "--rounds")):
+    bad_flags = [["--duration", "0.5"], ["--rounds", "0"], ["--record-every", "0"]]
+    for bad in bad_flags:
+        name = bad[0]
         assert bench.main(bad) == 2
         err = capsys.readouterr().err
         assert name in err and "valid range" in err and len(err.strip().splitlines()) == 1
@@ -195,9 +210,10 @@ def test_bench_check_exits_1_when_a_target_fails(load_script, capsys, monkeypatc
 def test_bench_busy_machine_is_flagged_not_passed(monkeypatch):
     from quadsim.commands import bench as bench_mod
 
-    rounds = [{"raw": 0.1, "logged": 0.11, "bare": 0.105, "walls": {k: 0.0 for k in (
-        "setup", "simulate", "summary", "log_close")}, "sizes": {}, "others": 0.9}]  # fmt: skip
-    args = type("A", (), {"duration": 3.0})()
+    walls = {k: 0.0 for k in ("setup", "simulate", "summary", "log_close")}
+    rounds = [{"raw": 0.1, "logged": 0.11, "bare": 0.105, "cpu_logged": 0.2, "cpu_bare": 0.15}]
+    rounds[0].update(walls=walls, sizes={}, others=0.9)
+    args = type("A", (), {"duration": 3.0, "record_every": 1})()
     ok = bench_mod.report("servo", {"rounds": rounds, "busy": True, "others": 0.9}, args)
     assert ok == [False]
 

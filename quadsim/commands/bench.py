@@ -11,7 +11,7 @@ both logs <= 2.0x raw stepping, without logs <= 1.5x; servo mode <= 1.3x; a 60 s
 400 MB; a sweep on two workers >= 1.6x one; the trot with the selected drives in the loop
 (issue #20) <= 1.3x the same run with ideal motors, with and without logs.
     %(prog)s [--duration 10] [--rounds 5] [--mode both|model|servo] [--skip-memory]
-        [--skip-sweep] [--skip-drives | --only-drives] [--qp] [--check]
+        [--skip-sweep] [--skip-drives | --only-drives] [--qp] [--record-every 1] [--check]
 """
 
 from __future__ import annotations
@@ -96,6 +96,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--qp", action="store_true", help="also time the stance-force QP solvers")
     parser.add_argument(
+        "--record-every",
+        type=int,
+        default=1,
+        help="log every k-th step in the logged runs (1); the targets are judged only at 1",
+    )
+    parser.add_argument(
         "--mode",
         choices=("both", "model", "servo"),
         default="both",
@@ -110,6 +116,8 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"--duration {args.duration:g}: valid range [3, 600] s")
         if not 1 <= args.rounds <= 50:
             parser.error(f"--rounds {args.rounds}: valid range [1, 50]")
+        if not 1 <= args.record_every <= 1000:
+            parser.error(f"--record-every {args.record_every}: valid range [1, 1000]")
     except SystemExit as exc:  # the usage error is printed; nothing ran
         return int(exc.code or 0)
     return run_cli(lambda: bench(args))
@@ -204,10 +212,12 @@ def measure(mode: str, args: argparse.Namespace) -> dict:
     prep = prepare(spec)
 
     def pipeline(logs: bool) -> runner.RunResult:
+        # The run without logs stays at every step: raw stepping replays its record.
+        every = args.record_every if logs else 1
         with tempfile.TemporaryDirectory() as tmp:
             run = dataclasses.replace(
                 spec,
-                logs=Logs(mcap=logs, rerun=logs, progress=False),
+                logs=Logs(mcap=logs, rerun=logs, progress=False, record_every=every),
                 output=Output(folder=Path(tmp) / "run"),
             )
             result = runner.run(run)
@@ -231,6 +241,8 @@ def measure(mode: str, args: argparse.Namespace) -> dict:
                 "raw": raw,
                 "logged": _cost(logged),
                 "bare": _cost(bare),
+                "cpu_logged": logged.cpu_s,
+                "cpu_bare": bare.cpu_s,
                 "walls": logged.wall_s,
                 "sizes": logged.paths,
                 "others": dist.others,
@@ -324,7 +336,9 @@ def report(mode: str, m: dict, args: argparse.Namespace) -> list[bool]:
         f"{len(rounds)}: {_listing(raw, '.1f')}); MuJoCo's rollout of the run's own controls"
     )
     w = {k: float(np.median([r["walls"][k] for r in rounds])) for k in rounds[0]["walls"]}
-    print(f"{mode}: a {d:g} s trot with MCAP + Rerun, median wall times by stage:")
+    every = args.record_every
+    kept = "every step" if every == 1 else f"once every {every} steps; no target judged"
+    print(f"{mode}: a {d:g} s trot with MCAP + Rerun ({kept}), median wall times by stage:")
     print(f"  setup                {w['setup']:7.3f} s (model, checks, output folder; not counted)")
     print(f"  simulate             {w['simulate']:7.3f} s (settling, stepping, control, checks)")
     print(f"  summary              {w['summary']:7.3f} s (envelope + summary.json)")
@@ -345,7 +359,8 @@ def report(mode: str, m: dict, args: argparse.Namespace) -> list[bool]:
             f"{mode}: {label}: {ratio:.2f}x raw stepping per simulated second (median of "
             f"{_listing(ratios)}), real-time factor {rtf:.1f}x"
         )
-        target = TARGETS[mode].get(key)
+        # The targets are set for the default logs, every step.
+        target = TARGETS[mode].get(key) if every == 1 else None
         if target is None:
             print(line)
             continue
@@ -353,6 +368,17 @@ def report(mode: str, m: dict, args: argparse.Namespace) -> list[bool]:
         verdict = "BUSY" if m["busy"] else _verdict(passed)
         print(f"{line}; target <= {target:g}x {verdict}")
         ok.append(passed)
+    # The floor the cores set: a run cannot take less wall time than its CPU time spread
+    # over every core, whatever overlaps (docs/performance.md, the servo target).
+    cores = os.cpu_count() or 1
+    for key, label in (("logged", "with both logs"), ("bare", "without logs")):
+        cpu = [r[f"cpu_{key}"] for r in rounds]
+        floor = [c / cores / r["raw"] for c, r in zip(cpu, rounds, strict=True)]
+        print(
+            f"{mode}: {label}: CPU time {float(np.median(cpu)):.2f} s (median of "
+            f"{_listing(cpu)}; this process, every thread); on {cores} cores no less than "
+            f"{float(np.median(floor)):.2f}x raw stepping"
+        )
     if m["busy"]:
         print(
             f"{mode}: other processes took up to {m['others']:.2f} cores during the rounds "
