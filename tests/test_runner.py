@@ -164,10 +164,10 @@ def test_bench_prints_its_figures(load_script, capsys):
         )
         if m:
             ratios[m.group(1), m.group(2)] = float(m.group(3))
-    # Every mode with and without logs; a run steps the same controls as raw stepping and
-    # does more: it cannot beat it.
-    assert len(ratios) == 4 and min(ratios.values()) > 1.0, ratios
-    floors = {}
+    # Every mode with and without logs. (Whether a run beats raw stepping is a matter of wall
+    # time, which the other test worker disturbs: one CI run measured 0.97x in a 3 s round.)
+    assert len(ratios) == 4 and min(ratios.values()) > 0.0, ratios
+    floors, cpu = {}, {}
     for line in lines:
         m = re.match(
             r"(model|servo): (with both logs|without logs): CPU time (\d+\.\d+) s .*no less "
@@ -175,11 +175,14 @@ def test_bench_prints_its_figures(load_script, capsys):
             line,
         )
         if m:
-            assert float(m.group(3)) > 0.0, line
+            cpu[m.group(1), m.group(2)] = float(m.group(3))
             floors[m.group(1), m.group(2)] = float(m.group(4))
-    # A run's wall time is at least its CPU time spread over the cores (the same interval).
+    # A run's wall time is at least its CPU time spread over the cores (the same interval),
+    # and writing both logs is work: CPU time the run without them does not spend.
     assert floors.keys() == ratios.keys()
     assert all(floors[k] <= ratios[k] + 0.01 for k in ratios), (floors, ratios)
+    for mode in ("model", "servo"):
+        assert cpu[mode, "with both logs"] > cpu[mode, "without logs"] > 0.0, cpu
     assert any("real-time factor" in line for line in lines)
     assert any(line.startswith("  file mcap:") for line in lines)
     verdicts = [line for line in lines if "; target <=" in line]
