@@ -270,13 +270,14 @@ def _rk4_passive(dyn: LegDynamics, q: np.ndarray, qd: np.ndarray, dt: float, ste
 
 
 def test_passive_swing_conserves_energy(models):
-    # One leg (FR, perturbed inertials), 8 random states at once, swinging freely for 2 s.
+    # One leg (FR, perturbed inertials), 8 random states at once, swinging freely for 1 s
+    # (2 s took 24 s of the suite and gave the same drifts: 2.5e-8 at 1 ms, 14x at 2 ms).
     dyn = LegDynamics.from_model(models["perturbed"], "FR")
     rng = np.random.default_rng(18)
     n = 8
     q0 = np.stack([rng.uniform(-0.8, 0.8, n), rng.uniform(-2, 2, n), rng.uniform(-2.7, 0, n)], -1)
     qd0 = rng.normal(0.0, 3.0, (n, 3))
-    duration = 2.0
+    duration = 1.0
     drift = {}
     for dt in (1e-3, 2e-3):
         ek, e, x = _rk4_passive(dyn, q0, qd0, dt, round(duration / dt))
