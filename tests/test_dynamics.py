@@ -271,7 +271,7 @@ def _rk4_passive(dyn: LegDynamics, q: np.ndarray, qd: np.ndarray, dt: float, ste
 
 def test_passive_swing_conserves_energy(models):
     # One leg (FR, perturbed inertials), 8 random states at once, swinging freely for 1 s
-    # (2 s took 24 s of the suite and gave the same drifts: 2.5e-8 at 1 ms, 14x at 2 ms).
+    # (2 s took 18-24 s and gave the same drifts: 2.5e-8 at 1 ms, 14x less than at 2 ms).
     dyn = LegDynamics.from_model(models["perturbed"], "FR")
     rng = np.random.default_rng(18)
     n = 8
