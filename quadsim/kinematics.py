@@ -337,20 +337,21 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Cross product a x b over the last axis, broadcasting the others."""
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+    # Written into one array instead of np.stack: the same arithmetic, a third of the calls.
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a1 * b2 - a2 * b1
+    out[..., 1] = a2 * b0 - a0 * b2
+    out[..., 2] = a0 * b1 - a1 * b0
+    return out
 
 
 def _rot_xy(c1: np.ndarray, s1: np.ndarray, ca: np.ndarray, sa: np.ndarray) -> np.ndarray:
     """R_x(t1) R_y(a) from the cosines and sines, shape (..., 3, 3)."""
-    zero = np.zeros_like(c1)
-    return np.stack(
-        [
-            np.stack([ca, zero, sa], axis=-1),
-            np.stack([s1 * sa, c1, -s1 * ca], axis=-1),
-            np.stack([-c1 * sa, s1, c1 * ca], axis=-1),
-        ],
-        axis=-2,
-    )
+    out = np.empty(np.broadcast_shapes(c1.shape, ca.shape) + (3, 3))
+    out[..., 0, 0], out[..., 0, 1], out[..., 0, 2] = ca, 0.0, sa
+    out[..., 1, 0], out[..., 1, 1], out[..., 1, 2] = s1 * sa, c1, -s1 * ca
+    out[..., 2, 0], out[..., 2, 1], out[..., 2, 2] = -c1 * sa, s1, c1 * ca
+    return out
 
 
 def _check_coms(coms: np.ndarray) -> np.ndarray:
