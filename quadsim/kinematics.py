@@ -334,7 +334,7 @@ _LINK_JOINTS = np.tril(np.ones((3, 3)))
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cross product a x b over the last axis, broadcasting the others."""
+    """Cross product a x b over the last axis (length 3), broadcasting the others; float64."""
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
     # Written into one array instead of np.stack: the same arithmetic, a third of the calls.
@@ -346,7 +346,7 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _rot_xy(c1: np.ndarray, s1: np.ndarray, ca: np.ndarray, sa: np.ndarray) -> np.ndarray:
-    """R_x(t1) R_y(a) from the cosines and sines, shape (..., 3, 3)."""
+    """R_x(t1) R_y(a) from the cosines and sines (numpy arrays), shape (..., 3, 3); float64."""
     out = np.empty(np.broadcast_shapes(c1.shape, ca.shape) + (3, 3))
     out[..., 0, 0], out[..., 0, 1], out[..., 0, 2] = ca, 0.0, sa
     out[..., 1, 0], out[..., 1, 1], out[..., 1, 2] = s1 * sa, c1, -s1 * ca

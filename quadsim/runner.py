@@ -82,9 +82,10 @@ class RunResult:
     wall_s: dict[str, float] = field(default_factory=dict)
     """Wall time per stage [s]."""
     cpu_s: float = 0.0
-    """CPU time of the process, every thread, from the first step to the end of the run [s].
+    """CPU time of this process, every thread, from the first step to the end of the run [s].
 
-    Over the wall time it tells how many cores the run kept busy (``quadsim bench``).
+    A writer process (``Logs(process=True)``) is not counted. Over the wall time it tells how
+    many cores the run kept busy (``quadsim bench``).
     """
 
 

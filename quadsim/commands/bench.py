@@ -99,7 +99,8 @@ def main(argv: list[str] | None = None) -> int:
         "--record-every",
         type=int,
         default=1,
-        help="log every k-th step in the logged runs (1); the targets are judged only at 1",
+        help="log every k-th step in the modes' logged runs, not the drives' (1); targets "
+        "are judged only at 1",
     )
     parser.add_argument(
         "--mode",
@@ -370,7 +371,9 @@ def report(mode: str, m: dict, args: argparse.Namespace) -> list[bool]:
         ok.append(passed)
     # The floor the cores set: a run cannot take less wall time than its CPU time spread
     # over every core, whatever overlaps (docs/performance.md, the servo target).
-    cores = os.cpu_count() or 1
+    # The cores this process may run on (affinity, a container's limit), not the host's.
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    cores = cores or 1
     for key, label in (("logged", "with both logs"), ("bare", "without logs")):
         cpu = [r[f"cpu_{key}"] for r in rounds]
         floor = [c / cores / r["raw"] for c, r in zip(cpu, rounds, strict=True)]

@@ -77,7 +77,8 @@ try:
     DAQP_QUADPROG = _c_function(ctypes.CDLL(daqp.__file__), "daqp_quadprog", 3)
     _MJU_USER_ERROR = ctypes.c_void_p.in_dll(_MJ, "mju_user_error")
     _MJ_ERROR: str | None = None
-except (OSError, AttributeError) as exc:  # pragma: no cover - Linux and macOS wheels have them
+# in_dll raises ValueError for a missing symbol, CDLL OSError, a missing function AttributeError
+except (OSError, AttributeError, ValueError) as exc:  # pragma: no cover - Linux, macOS wheels
     # Where the C entry points cannot be found (another platform's library names), every run
     # takes the Python loop: slower, the same numbers.
     _MJ_ERROR = str(exc)
