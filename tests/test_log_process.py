@@ -52,13 +52,15 @@ def test_a_writer_failing_mid_run_stops_it_and_leaves_incomplete_files(tmp_path,
     monkeypatch.setattr(mcap_log.McapLog, "write", fill_up)  # the fork inherits it
     out = tmp_path / "r"
     simulated = []
+    # 60 s: the run must outlast the writer process's start (forking, opening both files),
+    # which an 8 s run of the compiled loop did not always do in CI (it ended at 7.9995 s).
     with pytest.raises(OSError, match="No space"):
-        _run(tmp_path, "r", True, duration=8.0, on_chunk=lambda c: simulated.append(c.time[-1]))
+        _run(tmp_path, "r", True, duration=60.0, on_chunk=lambda c: simulated.append(c.time[-1]))
     names = sorted(p.name for p in out.iterdir())
     assert names == ["trot.INCOMPLETE.mcap", "trot.INCOMPLETE.rrd"]
     assert mcap_log.read_mcap(out / "trot.INCOMPLETE.mcap")["time"][-1] < 1.0
-    # The run stopped soon after the failure, not at the end of its 8 s.
-    assert max(simulated) < 7.0
+    # The run stopped soon after the failure, not at the end of its 60 s.
+    assert max(simulated) < 30.0
 
 
 def test_a_writer_process_that_dies_leaves_no_complete_file(tmp_path, monkeypatch):
